@@ -1,0 +1,8 @@
+//! The driver side of mti-shm: the Xbus codec of the MTi-10 series, the simulated MTi-10 and
+//! its noise model, the sample sources, and the raw publisher.
+
+pub mod config;
+pub mod publisher;
+pub mod sim;
+pub mod source;
+pub mod xbus;

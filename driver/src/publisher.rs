@@ -1,0 +1,60 @@
+//! The raw publisher: numbers samples within a session and writes them into shared memory,
+//! one loan per sample, with an event notification after each send.
+
+use iceoryx2::prelude::Node;
+use mti_schemas::RawImuSample;
+use mti_schemas::names::Topic;
+use mti_schemas::time::monotonic_ns;
+use mti_schemas::transport::{Delivery, Ipc, TopicPublisher, TransportError};
+
+/// Publishes `mti/<device>/raw`.
+pub struct RawPublisher {
+    topic: TopicPublisher<RawImuSample>,
+    session: u64,
+    seq: u64,
+}
+
+impl RawPublisher {
+    /// Opens the topic and starts a new session (a random id).
+    pub fn new(node: &Node<Ipc>, device: &str, delivery: Delivery) -> Result<Self, TransportError> {
+        Ok(Self {
+            topic: TopicPublisher::create(node, device, Topic::Raw, delivery)?,
+            session: new_session_id(),
+            seq: 0,
+        })
+    }
+
+    /// This driver session's id.
+    pub fn session(&self) -> u64 {
+        self.session
+    }
+
+    /// Samples published so far in this session.
+    pub fn published(&self) -> u64 {
+        self.seq
+    }
+
+    /// Publishes one sample: sets `seq`, `session` and `publish_ns`. Returns the number of
+    /// subscribers that received it.
+    pub fn publish(&mut self, sample: RawImuSample) -> Result<usize, TransportError> {
+        let seq = self.seq;
+        let session = self.session;
+        let delivered = self.topic.publish(sample, |s| {
+            s.seq = seq;
+            s.session = session;
+            s.publish_ns = monotonic_ns();
+        })?;
+        self.seq += 1;
+        Ok(delivered)
+    }
+}
+
+/// A random, non-zero session id.
+pub fn new_session_id() -> u64 {
+    loop {
+        let id: u64 = rand::random();
+        if id != 0 {
+            return id;
+        }
+    }
+}

@@ -1,0 +1,24 @@
+//! Sample sources: each produces `RawImuSample`s (without `seq`, `session` and `publish_ns`,
+//! which the publisher sets) at the pace of its device.
+
+pub mod clock;
+pub mod sim;
+
+use mti_schemas::RawImuSample;
+use std::sync::atomic::AtomicBool;
+
+/// A sample with what only some sources know.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SourceSample {
+    /// The sample, ready but for `seq`, `session` and `publish_ns`.
+    pub raw: RawImuSample,
+    /// The noiseless truth (simulator only).
+    pub truth: Option<crate::sim::Truth>,
+}
+
+/// Something that yields samples at its device's pace.
+pub trait Source {
+    /// Waits for and returns the next sample; `None` when the source is finished or `stop`
+    /// was raised while waiting.
+    fn next_sample(&mut self, stop: &AtomicBool) -> anyhow::Result<Option<SourceSample>>;
+}

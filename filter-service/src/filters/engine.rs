@@ -1,0 +1,316 @@
+//! The one engine behind `kf`, `shakf`, `arkf` and `msharkf`: six axes in two triads, the
+//! robust statistic and three-segment factor, the Sage–Husa R̂ and the robustness rules
+//! (`docs/msharkf.md` §One step, §Robustness). The algorithms differ only in [`Mode`].
+
+use super::axis::{Axis, Predict};
+use super::params::TriadResolved;
+use super::{BuildError, StepInput, StepOutput};
+use crate::config::{FilterConfig, InitialState, Statistic};
+use mti_schemas::flags::filter as fl;
+
+/// How R̂ is estimated (step 5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum NoiseMode {
+    /// Fixed R0 (`kf`, `arkf`).
+    Fixed,
+    /// Sage–Husa on every sample, v² unbounded (`shakf`).
+    Every,
+    /// Sage–Husa with v² bounded by c1²·c, only for samples with t ≤ c1 (`msharkf`).
+    Gated,
+}
+
+/// What distinguishes the algorithms of the family.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Mode {
+    /// Three-segment α (steps 3–4); otherwise α = 1.
+    pub robust: bool,
+    /// The R̂ estimator.
+    pub noise: NoiseMode,
+}
+
+/// tr P beyond this many times max(R0, P0) counts as divergence.
+const P_BOUND_FACTOR: f64 = 1e12;
+/// The largest time step used per predicted sample, s: longer pauses predict as this long.
+const MAX_STEP_S: f64 = 10.0;
+
+/// A snapshot of one axis's internal state, for tests and diagnostics. Units `u` are the
+/// signal's (rad/s for gyr, m/s² for acc).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxisSnapshot {
+    /// State estimate [a, b], u.
+    pub x: [f64; 2],
+    /// Covariance P (symmetric), u².
+    pub p: [[f64; 2]; 2],
+    /// Measurement-noise estimate R̂, u².
+    pub r_hat: f64,
+    /// Process-noise estimate diag(Q̂) per sample at the stream rate, u².
+    pub q_hat: [f64; 2],
+    /// The last adaptive factor α applied, dimensionless (1 when no update ran).
+    pub alpha: f64,
+    /// Whether the axis holds a state (false until its first finite measurement).
+    pub live: bool,
+}
+
+/// The six-axis engine.
+#[derive(Debug, Clone)]
+pub(crate) struct Core {
+    mode: Mode,
+    /// Resolved parameters of gyr (0) and acc (1).
+    params: [TriadResolved; 2],
+    /// gyr x, y, z, acc x, y, z.
+    axes: [Axis; 6],
+    /// Nominal sample period 1/f_s, s.
+    period_s: f64,
+    /// Divergence bound on tr P per triad, u².
+    p_bound: [f64; 2],
+}
+
+impl Core {
+    /// Validates `config` and resolves its parameters at `rate_hz`.
+    pub fn new(config: &FilterConfig, rate_hz: f64, mode: Mode) -> Result<Core, BuildError> {
+        if !(rate_hz.is_finite() && rate_hz > 0.0) {
+            return Err(BuildError::Rate(rate_hz));
+        }
+        config.validate("filter")?;
+        let params = [
+            TriadResolved::resolve(&config.gyr, rate_hz),
+            TriadResolved::resolve(&config.acc, rate_hz),
+        ];
+        let p_bound = params.map(|p| P_BOUND_FACTOR * p.r0.max(p.p0));
+        Ok(Core {
+            mode,
+            params,
+            axes: [Axis::EMPTY; 6],
+            period_s: 1.0 / rate_hz,
+            p_bound,
+        })
+    }
+
+    /// The resolved parameters of gyr (0) and acc (1).
+    pub fn params(&self) -> &[TriadResolved; 2] {
+        &self.params
+    }
+
+    /// A snapshot of axis `i` (0–2 gyr x, y, z; 3–5 acc x, y, z), `None` past 5.
+    pub fn axis_state(&self, i: usize) -> Option<AxisSnapshot> {
+        let a = self.axes.get(i)?;
+        Some(AxisSnapshot {
+            x: a.x,
+            p: [[a.p[0], a.p[1]], [a.p[1], a.p[2]]],
+            r_hat: a.r,
+            q_hat: a.q,
+            alpha: a.alpha,
+            live: a.live,
+        })
+    }
+
+    /// Re-initialises every axis from a first measurement and writes its output.
+    pub fn init(&mut self, gyr: &[f64; 3], acc: &[f64; 3], out: &mut StepOutput) {
+        out.flags = 0;
+        for (t, z) in [gyr, acc].into_iter().enumerate() {
+            for (i, &zi) in z.iter().enumerate() {
+                let k = 3 * t + i;
+                self.axes[k] = Axis::EMPTY;
+                if zi.is_finite() {
+                    self.start_axis(k, zi);
+                } else {
+                    out.flags |= fl::NONFINITE_INPUT;
+                }
+                self.write_axis(k, zi, out);
+            }
+        }
+    }
+
+    /// One step (steps 1–6 per triad, with the robustness rules).
+    pub fn step(&mut self, input: &StepInput, out: &mut StepOutput) {
+        out.flags = if input.missed > 0 { fl::GAP } else { 0 };
+        let n = input.missed.saturating_add(1);
+        let mut dt = input.dt_s / f64::from(n);
+        if !(dt.is_finite() && dt > 0.0) {
+            dt = self.period_s;
+        }
+        let dt = dt.min(MAX_STEP_S);
+        self.step_triad(0, &input.gyr, n, dt, out);
+        self.step_triad(1, &input.acc, n, dt, out);
+    }
+
+    /// Starts axis `k` at a finite measurement `z`: x0 = [z, 0] (`first`), or [x0, 0] followed
+    /// by a plain (α = 1, R0) update with `z`.
+    fn start_axis(&mut self, k: usize, z: f64) {
+        let p = &self.params[k / 3];
+        let x0 = match p.x0 {
+            InitialState::First => z,
+            InitialState::Value(v) => v,
+        };
+        let ax = &mut self.axes[k];
+        *ax = Axis::start(x0, p.p0, p.r0, [p.q_a, p.q_b], p.b, p.b_q);
+        if let InitialState::Value(_) = p.x0 {
+            let s = ax.hph();
+            ax.update(1.0, p.r0, z - ax.output(), s);
+        }
+    }
+
+    /// Writes axis `k`'s output: y = H x̂, or the raw value while the axis holds no state.
+    #[inline]
+    fn write_axis(&self, k: usize, z: f64, out: &mut StepOutput) {
+        let a = &self.axes[k];
+        let y = if a.live { a.output() } else { z };
+        if k < 3 {
+            out.gyr[k] = y;
+        } else {
+            out.acc[k - 3] = y;
+        }
+        out.alpha[k] = a.alpha;
+        out.r_hat[k] = if a.live { a.r } else { self.params[k / 3].r0 };
+    }
+
+    /// Steps 1–6 for triad `t` (0 gyr, 1 acc) with measurement `z`, `n` predictions of `dt` s.
+    fn step_triad(&mut self, t: usize, z: &[f64; 3], n: u32, dt: f64, out: &mut StepOutput) {
+        let p = self.params[t];
+        let pr = Predict {
+            n,
+            phi: (1.0 - p.beta * dt).clamp(0.0, 1.0),
+            q_scale: dt * p.rate_hz,
+        };
+        let base = 3 * t;
+        // Steps 1–2 per axis.
+        let mut meas = [false; 3];
+        let mut v = [0.0; 3];
+        let mut s = [0.0; 3];
+        let mut c = [0.0; 3];
+        for i in 0..3 {
+            let ax = &mut self.axes[base + i];
+            ax.alpha = 1.0;
+            if ax.live {
+                ax.predict(&pr);
+            }
+            if !z[i].is_finite() {
+                out.flags |= fl::NONFINITE_INPUT;
+            } else if ax.live {
+                meas[i] = true;
+                v[i] = z[i] - ax.output() - ax.r_mean;
+                s[i] = ax.hph();
+                c[i] = s[i] + ax.r;
+            } else {
+                self.start_axis(base + i, z[i]);
+            }
+        }
+        // Steps 3–4.
+        let mut tstat = [0.0; 3];
+        match p.statistic {
+            Statistic::Triad => {
+                let (mut vv, mut cc) = (0.0, 0.0);
+                for i in (0..3).filter(|&i| meas[i]) {
+                    vv += v[i] * v[i];
+                    cc += c[i];
+                }
+                let tt = if cc > 0.0 { (vv / cc).sqrt() } else { 0.0 };
+                tstat = [tt; 3];
+            }
+            Statistic::Axis => {
+                for i in (0..3).filter(|&i| meas[i]) {
+                    tstat[i] = if c[i] > 0.0 {
+                        v[i].abs() / c[i].sqrt()
+                    } else {
+                        0.0
+                    };
+                }
+            }
+        }
+        for i in (0..3).filter(|&i| meas[i]) {
+            let ti = tstat[i];
+            let alpha = if self.mode.robust {
+                let a = three_segment(ti, p.c0, p.c1, p.alpha_min);
+                if a < 1.0 {
+                    out.flags |= fl::ADAPTIVE_ACTIVE;
+                }
+                if ti > p.c1 || ti.is_nan() {
+                    out.flags |= fl::OUTLIER;
+                }
+                a
+            } else {
+                1.0
+            };
+            let ax = &mut self.axes[base + i];
+            // Step 5.
+            let feed = match self.mode.noise {
+                NoiseMode::Fixed => None,
+                NoiseMode::Every => Some(v[i] * v[i]),
+                NoiseMode::Gated => (ti <= p.c1).then(|| (v[i] * v[i]).min(p.c1 * p.c1 * c[i])),
+            };
+            if let Some(v2) = feed {
+                let d = ax.next_d(p.b);
+                let raw = (1.0 - d) * ax.r + d * (v2 - s[i]);
+                if !(raw >= p.r_min && raw <= p.r_max) {
+                    out.flags |= fl::R_CLAMPED;
+                }
+                // max/min also map a NaN to the bound.
+                ax.r = raw.max(p.r_min).min(p.r_max);
+                if p.estimate_means {
+                    ax.r_mean = (1.0 - d) * ax.r_mean + d * (v[i] + ax.r_mean);
+                }
+            }
+            // Step 6.
+            let kv = ax.update(alpha, ax.r, v[i], s[i]);
+            if self.mode.noise != NoiseMode::Fixed && (p.adapt_q || p.estimate_means) {
+                let dq = ax.next_dq(p.b_q);
+                if p.adapt_q {
+                    let qa = (1.0 - dq) * ax.q[0] + dq * kv[0] * kv[0];
+                    let qb = (1.0 - dq) * ax.q[1] + dq * kv[1] * kv[1];
+                    ax.q = [qa.max(p.q_a).min(p.q_a_max), qb.max(p.q_b).min(p.q_b_max)];
+                }
+                if p.estimate_means {
+                    // q̂ ← (1 − d)q̂ + d(x̂_k − A x̂_{k−1}) with x̂_k − A x̂_{k−1} = K v + q̂.
+                    ax.q_mean[0] += dq * kv[0];
+                    ax.q_mean[1] += dq * kv[1];
+                }
+            }
+        }
+        // Robustness: a non-finite or runaway axis restarts from its sample.
+        for i in 0..3 {
+            let k = base + i;
+            let ax = &self.axes[k];
+            if ax.live && !(ax.healthy(self.p_bound[t]) && ax.output().is_finite()) {
+                out.flags |= fl::DIVERGENCE_RESET;
+                self.axes[k] = if z[i].is_finite() {
+                    Axis::start(z[i], p.p0, p.r0, [p.q_a, p.q_b], p.b, p.b_q)
+                } else {
+                    Axis::EMPTY
+                };
+            }
+            self.write_axis(k, z[i], out);
+        }
+    }
+}
+
+/// Step 4, Yang's three-segment factor: 1 for t ≤ c0, (c0/t)·((c1 − t)/(c1 − c0))² up to c1,
+/// α_min beyond (and for a NaN t); never below α_min.
+#[inline]
+pub(crate) fn three_segment(t: f64, c0: f64, c1: f64, alpha_min: f64) -> f64 {
+    if t <= c0 {
+        1.0
+    } else if t <= c1 {
+        let w = (c1 - t) / (c1 - c0);
+        (c0 / t * w * w).max(alpha_min)
+    } else {
+        alpha_min
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::three_segment;
+
+    #[test]
+    fn three_segment_factor() {
+        assert_eq!(three_segment(0.5, 1.2, 4.5, 1e-6), 1.0);
+        assert_eq!(three_segment(1.2, 1.2, 4.5, 1e-6), 1.0);
+        let a = three_segment(2.0, 1.2, 4.5, 1e-6);
+        let want = 1.2 / 2.0 * ((4.5 - 2.0) / 3.3_f64).powi(2);
+        assert!((a - want).abs() < 1e-15);
+        assert_eq!(three_segment(4.5, 1.2, 4.5, 1e-6), 1e-6);
+        assert_eq!(three_segment(1e300, 1.2, 4.5, 1e-6), 1e-6);
+        assert_eq!(three_segment(f64::NAN, 1.2, 4.5, 1e-6), 1e-6);
+        assert_eq!(three_segment(f64::INFINITY, 1.2, 4.5, 1e-6), 1e-6);
+    }
+}

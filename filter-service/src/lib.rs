@@ -1,0 +1,8 @@
+//! The filter side of mti-shm: the MSHARKF family (see `docs/msharkf.md`), the per-stream
+//! filter bank that handles gaps, sessions and time steps, and the filter service that
+//! subscribes to `raw` and publishes `filtered`.
+
+pub mod bank;
+pub mod config;
+pub mod filters;
+pub mod service;

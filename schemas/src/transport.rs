@@ -1,0 +1,230 @@
+//! The iceoryx2 side every process must agree on: the config built from `[transport]`, and
+//! the services of a device's topics with one set of quality-of-service settings, so any
+//! process may be the one that creates them.
+//!
+//! Each topic is a publish-subscribe service plus an event service of the same name. The
+//! publisher notifies [`EVENT_SAMPLE`] after each send; iceoryx2 itself emits
+//! [`EVENT_PUBLISHER_UP`], [`EVENT_PUBLISHER_DOWN`] and [`EVENT_PUBLISHER_DEAD`] when a
+//! notifier appears, is dropped, or is found dead, which is how subscribers learn that the
+//! publisher went away without polling.
+//!
+//! The service has no safe overflow: whether a full subscriber queue drops the new sample
+//! (real time: the driver never stalls) or makes the publisher wait (replay at full speed:
+//! nothing lost) is the publisher's choice, per port.
+
+use crate::config::TransportConfig;
+use crate::names::{Topic, service_name};
+use iceoryx2::config::Config;
+use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+use std::fmt::Debug;
+use thiserror::Error;
+
+/// The iceoryx2 service flavour of every port: inter-process, single-threaded ports.
+pub type Ipc = ipc::Service;
+
+/// Event id the publisher notifies after each sample.
+pub const EVENT_SAMPLE: usize = 0;
+/// Event id iceoryx2 emits when a publisher's notifier is created.
+pub const EVENT_PUBLISHER_UP: usize = 1;
+/// Event id iceoryx2 emits when a publisher's notifier is dropped (clean exit).
+pub const EVENT_PUBLISHER_DOWN: usize = 2;
+/// Event id iceoryx2 emits when a publisher's notifier is found dead (killed process).
+pub const EVENT_PUBLISHER_DEAD: usize = 3;
+
+/// Largest queue a subscriber may ask for, samples.
+pub const MAX_BUFFER_SIZE: usize = 4096;
+/// Samples a subscriber may hold borrowed at once.
+pub const MAX_BORROWED: usize = 16;
+/// Subscribers per topic.
+pub const MAX_SUBSCRIBERS: usize = 32;
+/// Publishers per topic (one live, room for a restarting one while the dead is cleaned up).
+pub const MAX_PUBLISHERS: usize = 4;
+/// Processes per topic.
+pub const MAX_NODES: usize = 48;
+
+/// Why the transport could not be set up.
+#[derive(Debug, Error)]
+pub enum TransportError {
+    /// The prefix is not a valid file name.
+    #[error("transport.prefix `{0}` is not a valid file name prefix")]
+    Prefix(String),
+    /// The root path is not a valid absolute path.
+    #[error("transport.root_path `{0}` is not a valid path")]
+    RootPath(String),
+    /// A service name could not be formed.
+    #[error("service name `{0}` is invalid")]
+    ServiceName(String),
+    /// iceoryx2 refused an operation.
+    #[error("iceoryx2: {what} `{service}`: {detail}")]
+    Iceoryx {
+        /// What was attempted.
+        what: &'static str,
+        /// The service.
+        service: String,
+        /// iceoryx2's error.
+        detail: String,
+    },
+}
+
+impl TransportError {
+    fn iox(what: &'static str, service: &str, e: impl Debug) -> Self {
+        TransportError::Iceoryx {
+            what,
+            service: service.to_owned(),
+            detail: format!("{e:?}"),
+        }
+    }
+}
+
+/// Builds the iceoryx2 config of a `[transport]` section, starting from iceoryx2's built-in
+/// defaults (not a global config file, so every process sees the same).
+pub fn iceoryx_config(t: &TransportConfig) -> Result<Config, TransportError> {
+    let mut config = Config::default();
+    config.global.prefix =
+        FileName::new(t.prefix.as_bytes()).map_err(|_| TransportError::Prefix(t.prefix.clone()))?;
+    let mut root = t.root_path.clone();
+    if !root.ends_with('/') {
+        root.push('/');
+    }
+    if !root.starts_with('/') {
+        return Err(TransportError::RootPath(t.root_path.clone()));
+    }
+    let path =
+        Path::new(root.as_bytes()).map_err(|_| TransportError::RootPath(t.root_path.clone()))?;
+    config.global.set_root_path(&path);
+    Ok(config)
+}
+
+/// Creates a node in the given instance. Signal handling is left to the process (iceoryx2's
+/// own handler would fight the binaries' Ctrl-C handling).
+pub fn create_node(config: &Config, name: &str) -> Result<Node<Ipc>, TransportError> {
+    let node_name = NodeName::new(name).map_err(|e| TransportError::iox("node name", name, e))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .config(config)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Ipc>()
+        .map_err(|e| TransportError::iox("create node", name, e))
+}
+
+/// The two services of one topic.
+pub struct TopicServices<T: Debug + ZeroCopySend + 'static> {
+    /// The iceoryx2 service name, `mti/<device>/<topic>`.
+    pub name: String,
+    /// The publish-subscribe service carrying the samples.
+    pub data: publish_subscribe::PortFactory<Ipc, T, ()>,
+    /// The event service signalling them.
+    pub event: event::PortFactory<Ipc>,
+}
+
+/// Opens (or creates) the services of a device's topic with the project's settings.
+pub fn open_topic<T: Debug + ZeroCopySend + 'static>(
+    node: &Node<Ipc>,
+    device: &str,
+    topic: Topic,
+) -> Result<TopicServices<T>, TransportError> {
+    let name = service_name(device, topic);
+    let service_name: ServiceName = name
+        .as_str()
+        .try_into()
+        .map_err(|_| TransportError::ServiceName(name.clone()))?;
+    let data = node
+        .service_builder(&service_name)
+        .publish_subscribe::<T>()
+        .enable_safe_overflow(false)
+        .subscriber_max_buffer_size(MAX_BUFFER_SIZE)
+        .subscriber_max_borrowed_samples(MAX_BORROWED)
+        .history_size(0)
+        .max_subscribers(MAX_SUBSCRIBERS)
+        .max_publishers(MAX_PUBLISHERS)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| TransportError::iox("open publish-subscribe service", &name, e))?;
+    let event = node
+        .service_builder(&service_name)
+        .event()
+        .max_notifiers(MAX_PUBLISHERS)
+        .max_listeners(MAX_SUBSCRIBERS)
+        .max_nodes(MAX_NODES)
+        .notifier_created_event(EventId::new(EVENT_PUBLISHER_UP))
+        .notifier_dropped_event(EventId::new(EVENT_PUBLISHER_DOWN))
+        .notifier_dead_event(EventId::new(EVENT_PUBLISHER_DEAD))
+        .open_or_create()
+        .map_err(|e| TransportError::iox("open event service", &name, e))?;
+    Ok(TopicServices { name, data, event })
+}
+
+/// The publishing end of a topic: publisher plus notifier.
+pub struct TopicPublisher<T: Debug + ZeroCopySend + 'static> {
+    /// The sample publisher.
+    pub publisher: iceoryx2::port::publisher::Publisher<Ipc, T, ()>,
+    /// Notifies [`EVENT_SAMPLE`] after each send.
+    pub notifier: iceoryx2::port::notifier::Notifier<Ipc>,
+    /// Keeps the services open.
+    pub services: TopicServices<T>,
+}
+
+/// Whether a publisher waits for slow subscribers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Delivery {
+    /// Real time: a subscriber whose queue is full misses the sample (it sees a `seq` gap).
+    RealTime,
+    /// Lossless: the publisher waits until every subscriber has room (replay at full speed).
+    Lossless,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> TopicPublisher<T> {
+    /// Creates the publisher and notifier of a device's topic.
+    pub fn create(
+        node: &Node<Ipc>,
+        device: &str,
+        topic: Topic,
+        delivery: Delivery,
+    ) -> Result<Self, TransportError> {
+        let services = open_topic::<T>(node, device, topic)?;
+        let strategy = match delivery {
+            Delivery::RealTime => BackpressureStrategy::DiscardData,
+            Delivery::Lossless => BackpressureStrategy::RetryUntilDelivered,
+        };
+        let publisher = services
+            .data
+            .publisher_builder()
+            .max_loaned_samples(2)
+            .backpressure_strategy(strategy)
+            .create()
+            .map_err(|e| TransportError::iox("create publisher", &services.name, e))?;
+        let notifier = services
+            .event
+            .notifier_builder()
+            .default_event_id(EventId::new(EVENT_SAMPLE))
+            .create()
+            .map_err(|e| TransportError::iox("create notifier", &services.name, e))?;
+        Ok(Self {
+            publisher,
+            notifier,
+            services,
+        })
+    }
+
+    /// Writes one sample into a loaned shared-memory slot, sends it and notifies. `fill` may
+    /// set the last fields (such as `publish_ns`) right before the send. Returns how many
+    /// subscribers received it.
+    pub fn publish(&self, sample: T, fill: impl FnOnce(&mut T)) -> Result<usize, TransportError> {
+        let mut value = sample;
+        let slot = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| TransportError::iox("loan sample", &self.services.name, e))?;
+        fill(&mut value);
+        let slot = slot.write_payload(value);
+        let delivered = slot
+            .send()
+            .map_err(|e| TransportError::iox("send sample", &self.services.name, e))?;
+        self.notifier
+            .notify()
+            .map_err(|e| TransportError::iox("notify", &self.services.name, e))?;
+        Ok(delivered)
+    }
+}

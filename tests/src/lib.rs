@@ -1,0 +1,1 @@
+//! mti-tests
