@@ -1,1 +1,44 @@
-fn main() {}
+//! `mti`: the operator's tool for mti-shm.
+
+mod cmd;
+mod common;
+
+use clap::{Parser, Subcommand};
+use common::Common;
+
+/// Launch, inspect and measure the mti-shm pipeline (driver → filter → clients).
+#[derive(Debug, Parser)]
+#[command(name = "mti", version, about)]
+struct Cli {
+    #[command(flatten)]
+    common: Common,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Start mti-driver and mti-filter, restart a child that dies, show a live status line.
+    Up(cmd::up::UpArgs),
+    /// Print samples of a live topic.
+    Echo(cmd::echo::EchoArgs),
+    /// Measure a live topic's rate, gaps and latency.
+    Hz(cmd::hz::HzArgs),
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    mti_schemas::logging::init(cli.common.verbosity());
+    let result = match cli.command {
+        Command::Up(a) => cmd::up::run(&cli.common, a),
+        Command::Echo(a) => cmd::echo::run(&cli.common, a),
+        Command::Hz(a) => cmd::hz::run(&cli.common, a),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("mti: error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

@@ -377,10 +377,7 @@ impl FrameDecoder {
                     self.pos += total;
                     self.stats.frames += 1;
                     self.stats.bytes_consumed += total as u64;
-                    let payload = self
-                        .buf
-                        .get(base + start..base + end)
-                        .unwrap_or_default();
+                    let payload = self.buf.get(base + start..base + end).unwrap_or_default();
                     return Some(Frame { mid, payload });
                 }
                 Candidate::Incomplete => {
@@ -418,7 +415,10 @@ mod tests {
 
     #[test]
     fn doc_example_frames_encode() {
-        assert_eq!(frame_bytes(0x30, &[]).unwrap(), [0xFA, 0xFF, 0x30, 0x00, 0xD1]);
+        assert_eq!(
+            frame_bytes(0x30, &[]).unwrap(),
+            [0xFA, 0xFF, 0x30, 0x00, 0xD1]
+        );
         assert_eq!(
             frame_bytes(0x18, &[0x80]).unwrap(),
             [0xFA, 0xFF, 0x18, 0x01, 0x80, 0x68]

@@ -421,7 +421,20 @@ impl UtcTime {
     pub const SIZE: usize = 12;
 
     fn from_bytes(d: &[u8; 12]) -> Self {
-        let [n0, n1, n2, n3, y0, y1, month, day, hour, minute, second, flags] = *d;
+        let [
+            n0,
+            n1,
+            n2,
+            n3,
+            y0,
+            y1,
+            month,
+            day,
+            hour,
+            minute,
+            second,
+            flags,
+        ] = *d;
         UtcTime {
             ns: u32::from_be_bytes([n0, n1, n2, n3]),
             year: u16::from_be_bytes([y0, y1]),
@@ -460,9 +473,7 @@ pub enum MtData2Error {
         available: usize,
     },
     /// A packet claims more data than the payload holds.
-    #[error(
-        "truncated packet {xdi:#06x} at offset {offset}: size {size}, {available} bytes left"
-    )]
+    #[error("truncated packet {xdi:#06x} at offset {offset}: size {size}, {available} bytes left")]
     TruncatedData {
         /// The packet's XDI.
         xdi: u16,
@@ -805,7 +816,7 @@ fn write_float(
         Precision::Float64 => out.extend_from_slice(&v.to_be_bytes()),
         Precision::Fp1220 => {
             let r = (v * FP1220_SCALE).round();
-            if !(r >= f64::from(i32::MIN) && r <= f64::from(i32::MAX)) {
+            if !(f64::from(i32::MIN)..=f64::from(i32::MAX)).contains(&r) {
                 return Err(range());
             }
             out.extend_from_slice(&(r as i32).to_be_bytes());
@@ -813,7 +824,7 @@ fn write_float(
         Precision::Fp1632 => {
             const LIMIT: f64 = 140_737_488_355_328.0; // 2^47
             let r = (v * FP1632_SCALE).round();
-            if !(r >= -LIMIT && r < LIMIT) {
+            if !(-LIMIT..LIMIT).contains(&r) {
                 return Err(range());
             }
             let fixed = r as i64;
@@ -907,7 +918,9 @@ impl MtData2 {
     /// The value this struct holds for `ty`, as an encodable [`PacketValue`].
     pub fn value_of(&self, ty: DataType) -> Option<PacketValue<'_>> {
         use std::slice::from_ref;
-        let f = |a: &[f64]| PacketValue::Floats(a);
+        fn f(a: &[f64]) -> PacketValue<'_> {
+            PacketValue::Floats(a)
+        }
         match ty {
             DataType::PacketCounter => self.packet_counter.map(PacketValue::U16),
             DataType::SampleTimeFine => self.sample_time_fine.map(PacketValue::U32),

@@ -1,0 +1,161 @@
+//! `mti hz raw|filtered [--duration S] [--json]`: rate, gaps, sessions and latency of a live
+//! topic.
+
+use crate::common::{Common, stop_flag};
+use anyhow::Result;
+use clap::Args;
+use hdrhistogram::Histogram;
+use mti_client::ImuSample;
+use mti_schemas::names::Topic;
+use mti_schemas::time::monotonic_ns;
+use mti_schemas::{FilteredImuSample, RawImuSample};
+use serde::Serialize;
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+/// Arguments of `mti hz`.
+#[derive(Debug, Args)]
+pub struct HzArgs {
+    /// The topic: raw or filtered.
+    topic: Topic,
+    /// Measure for this long, s (default: until Ctrl-C).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Print one JSON object at the end instead of a line per second.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Latency percentiles, ns.
+#[derive(Debug, Serialize)]
+pub struct Latency {
+    p50: u64,
+    p99: u64,
+    p999: u64,
+    max: u64,
+}
+
+/// The `--json` result.
+#[derive(Debug, Serialize)]
+pub struct HzReport {
+    topic: &'static str,
+    received: u64,
+    /// Rate from the samples' own stamps (device clock mapped to the host), Hz.
+    rate_hz: f64,
+    /// Gaps in `seq` (each a run of missed samples).
+    gaps: u64,
+    /// Samples missed in those gaps.
+    missed: u64,
+    sessions: u64,
+    /// Publish (driver) to reception, ns.
+    latency_ns: Latency,
+}
+
+/// Runs `mti hz`.
+pub fn run(common: &Common, args: HzArgs) -> Result<()> {
+    match args.topic {
+        Topic::Raw => hz::<RawImuSample>(common, &args, |s| s.stamp_ns),
+        Topic::Filtered => hz::<FilteredImuSample>(common, &args, |s| s.stamp_ns),
+    }
+}
+
+fn hz<T: ImuSample>(common: &Common, args: &HzArgs, stamp: impl Fn(&T) -> u64) -> Result<()> {
+    let client = common.client()?;
+    let mut sub = client.subscribe::<T>()?;
+    let stop = stop_flag()?;
+    let start = Instant::now();
+    let until = args
+        .duration
+        .map(|s| start + Duration::from_secs_f64(s.max(0.0)));
+    let mut latency = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3)?;
+    let mut gaps = 0u64;
+    // stamps of the first and last sample of the current session, and samples between
+    let mut span: Option<(u64, u64, u64)> = None;
+    let mut rate_parts = (0.0f64, 0u64); // (seconds, intervals) summed over sessions
+    let mut last_print = Instant::now();
+    let mut window = 0u64;
+    while !stop.load(Ordering::Relaxed) && until.is_none_or(|u| Instant::now() < u) {
+        let wait = until.map_or(Duration::from_millis(200), |u| {
+            u.saturating_duration_since(Instant::now())
+                .min(Duration::from_millis(200))
+        });
+        let Some(s) = sub.recv_timeout(wait)? else {
+            continue;
+        };
+        let now = monotonic_ns();
+        let _ = latency.record(now.saturating_sub(s.origin_publish_ns()).max(1));
+        if s.missed_before > 0 {
+            gaps += 1;
+        }
+        let t = stamp(&s);
+        span = match span {
+            Some((first, _, n)) if !s.new_session => Some((first, t, n + 1 + s.missed_before)),
+            prev => {
+                if let Some((first, last, n)) = prev {
+                    rate_parts.0 += (last.saturating_sub(first)) as f64 * 1e-9;
+                    rate_parts.1 += n;
+                }
+                Some((t, t, 0))
+            }
+        };
+        drop(s);
+        window += 1;
+        if !args.json && last_print.elapsed() >= Duration::from_secs(1) {
+            let el = last_print.elapsed().as_secs_f64();
+            let st = sub.stats();
+            println!(
+                "{}: {:.1} Hz  received {}  missed {}  sessions {}  latency p50 {:.1} µs p99 {:.1} µs",
+                sub.service_name(),
+                window as f64 / el,
+                st.received,
+                st.missed,
+                st.sessions,
+                latency.value_at_quantile(0.5) as f64 / 1e3,
+                latency.value_at_quantile(0.99) as f64 / 1e3
+            );
+            window = 0;
+            last_print = Instant::now();
+        }
+    }
+    if let Some((first, last, n)) = span {
+        rate_parts.0 += (last.saturating_sub(first)) as f64 * 1e-9;
+        rate_parts.1 += n;
+    }
+    let st = sub.stats();
+    let report = HzReport {
+        topic: T::TOPIC.as_str(),
+        received: st.received,
+        rate_hz: if rate_parts.0 > 0.0 {
+            rate_parts.1 as f64 / rate_parts.0
+        } else {
+            0.0
+        },
+        gaps,
+        missed: st.missed,
+        sessions: st.sessions,
+        latency_ns: Latency {
+            p50: latency.value_at_quantile(0.5),
+            p99: latency.value_at_quantile(0.99),
+            p999: latency.value_at_quantile(0.999),
+            max: latency.max(),
+        },
+    };
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        println!(
+            "{}: received {} at {:.2} Hz, {} gaps ({} missed), {} sessions, latency p50 {} ns p99 {} ns p99.9 {} ns max {} ns",
+            sub.service_name(),
+            report.received,
+            report.rate_hz,
+            report.gaps,
+            report.missed,
+            report.sessions,
+            report.latency_ns.p50,
+            report.latency_ns.p99,
+            report.latency_ns.p999,
+            report.latency_ns.max
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,302 @@
+//! `mti up`: runs `mti-driver` and `mti-filter` (found beside `mti`) as child processes,
+//! restarts one that dies, prints a status line, and stops everything on Ctrl-C / SIGTERM.
+
+use crate::common::{Common, stop_flag};
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use hdrhistogram::Histogram;
+use mti_driver::config::{DriverConfig, SourceKind};
+use mti_driver::sim::Profile;
+use mti_filter::config::FilterConfig;
+use mti_schemas::Algorithm;
+use mti_schemas::config::{ClientConfig, TransportConfig};
+use mti_schemas::names::validate_device;
+use mti_schemas::time::monotonic_ns;
+use std::io::IsTerminal;
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command};
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+/// Arguments of `mti up`.
+#[derive(Debug, Args)]
+pub struct UpArgs {
+    /// Sample source of the driver (overrides driver.source).
+    #[arg(long, value_enum)]
+    source: Option<SourceKind>,
+    /// Driver output rate, Hz (overrides driver.rate).
+    #[arg(long)]
+    rate: Option<f64>,
+    /// Simulator motion (overrides driver.profile).
+    #[arg(long)]
+    profile: Option<Profile>,
+    /// Simulator seed (overrides driver.seed).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Filter algorithm (overrides filter.algorithm).
+    #[arg(long)]
+    algorithm: Option<Algorithm>,
+    /// Seconds between status lines when stderr is not a terminal (0: none).
+    #[arg(long, default_value_t = 10.0)]
+    status_every: f64,
+}
+
+/// Shortest wait before restarting a child that died, doubled per quick death up to 2 s.
+const MIN_BACKOFF: Duration = Duration::from_millis(100);
+const MAX_BACKOFF: Duration = Duration::from_secs(2);
+/// A child that ran this long is healthy: its next death restarts after MIN_BACKOFF.
+const HEALTHY_AFTER: Duration = Duration::from_secs(10);
+/// How long children get to exit after SIGTERM before SIGKILL.
+const STOP_GRACE: Duration = Duration::from_millis(800);
+
+struct Supervised {
+    name: &'static str,
+    program: PathBuf,
+    args: Vec<String>,
+    child: Option<Child>,
+    started: Instant,
+    next_start: Instant,
+    backoff: Duration,
+    restarts: u64,
+}
+
+impl Supervised {
+    fn spawn(&mut self) -> Result<()> {
+        let mut cmd = Command::new(&self.program);
+        cmd.args(&self.args);
+        // SAFETY: prctl is async-signal-safe and touches no memory of the parent; it asks the
+        // kernel to SIGTERM the child if `mti up` dies without stopping it.
+        unsafe {
+            cmd.pre_exec(|| {
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+                Ok(())
+            });
+        }
+        let child = cmd
+            .spawn()
+            .with_context(|| format!("starting {}", self.program.display()))?;
+        tracing::info!(child = self.name, pid = child.id(), "started");
+        self.child = Some(child);
+        self.started = Instant::now();
+        Ok(())
+    }
+
+    /// Notices a death and schedules the restart.
+    fn check(&mut self) -> Result<()> {
+        if let Some(child) = self.child.as_mut() {
+            if let Some(status) = child
+                .try_wait()
+                .with_context(|| format!("waiting for {}", self.name))?
+            {
+                self.child = None;
+                if self.started.elapsed() >= HEALTHY_AFTER {
+                    self.backoff = MIN_BACKOFF;
+                }
+                tracing::warn!(child = self.name, %status, restart_in_ms = self.backoff.as_millis() as u64, "exited");
+                self.next_start = Instant::now() + self.backoff;
+                self.backoff = (self.backoff * 2).min(MAX_BACKOFF);
+                self.restarts += 1;
+            }
+        }
+        if self.child.is_none() && Instant::now() >= self.next_start {
+            self.spawn()?;
+        }
+        Ok(())
+    }
+
+    fn terminate(&mut self) {
+        if let Some(child) = &self.child {
+            // SAFETY: kill only sends a signal to our own child's pid.
+            unsafe {
+                libc::kill(child.id() as libc::pid_t, libc::SIGTERM);
+            }
+        }
+    }
+
+    fn reap(&mut self, deadline: Instant) -> bool {
+        let Some(child) = self.child.as_mut() else {
+            return true;
+        };
+        loop {
+            if let Ok(Some(_)) = child.try_wait() {
+                self.child = None;
+                return true;
+            }
+            if Instant::now() >= deadline {
+                let _ = child.kill();
+                let _ = child.wait();
+                tracing::warn!(child = self.name, "did not stop in time; killed");
+                self.child = None;
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+}
+
+fn sibling(name: &str) -> Result<PathBuf> {
+    let exe = std::env::current_exe().context("locating the mti executable")?;
+    let dir = exe.parent().unwrap_or(Path::new("."));
+    let path = dir.join(name);
+    if !path.exists() {
+        bail!(
+            "{} not found beside {} (build the workspace: cargo build --release)",
+            name,
+            exe.display()
+        );
+    }
+    Ok(path)
+}
+
+/// Runs `mti up`.
+pub fn run(common: &Common, args: UpArgs) -> Result<()> {
+    // Check the whole configuration before starting anything.
+    let file = common.file()?;
+    let origin = file.origin();
+    let mut driver: DriverConfig = file.section("driver")?;
+    let mut filter: FilterConfig = file.section("filter")?;
+    let client: ClientConfig = file.section("client")?;
+    let _transport: TransportConfig = file.section("transport")?;
+    driver.validate(&origin)?;
+    filter.validate(&origin)?;
+    client.validate(&origin)?;
+    validate_device(&common.device)?;
+    if let Some(r) = args.rate {
+        driver.rate = r;
+    }
+    if let Some(a) = args.algorithm {
+        filter.algorithm = a;
+    }
+    driver.validate("command line")?;
+
+    let mut shared = vec!["--device".to_owned(), common.device.clone()];
+    if let Some(c) = &common.config {
+        shared.extend(["--config".to_owned(), c.display().to_string()]);
+    }
+    for _ in 0..common.verbose {
+        shared.push("-v".to_owned());
+    }
+    for _ in 0..common.quiet {
+        shared.push("-q".to_owned());
+    }
+    let mut driver_args = shared.clone();
+    if let Some(s) = args.source {
+        driver_args.extend(["--source".to_owned(), format!("{s:?}").to_lowercase()]);
+    }
+    driver_args.extend(["--rate".to_owned(), driver.rate.to_string()]);
+    if let Some(p) = args.profile {
+        driver_args.extend(["--profile".to_owned(), format!("{p:?}").to_lowercase()]);
+    }
+    if let Some(s) = args.seed {
+        driver_args.extend(["--seed".to_owned(), s.to_string()]);
+    }
+    let mut filter_args = shared;
+    filter_args.extend(["--algorithm".to_owned(), filter.algorithm.name().to_owned()]);
+
+    let now = Instant::now();
+    let mut children = [
+        Supervised {
+            name: "mti-driver",
+            program: sibling("mti-driver")?,
+            args: driver_args,
+            child: None,
+            started: now,
+            next_start: now,
+            backoff: MIN_BACKOFF,
+            restarts: 0,
+        },
+        Supervised {
+            name: "mti-filter",
+            program: sibling("mti-filter")?,
+            args: filter_args,
+            child: None,
+            started: now,
+            next_start: now,
+            backoff: MIN_BACKOFF,
+            restarts: 0,
+        },
+    ];
+    let stop = stop_flag()?;
+    let result = supervise(common, &args, &mut children, &stop);
+    for c in children.iter_mut() {
+        c.terminate();
+    }
+    let deadline = Instant::now() + STOP_GRACE;
+    for c in children.iter_mut() {
+        c.reap(deadline);
+    }
+    if std::io::stderr().is_terminal() {
+        eprintln!();
+    }
+    tracing::info!("stopped");
+    result
+}
+
+fn supervise(
+    common: &Common,
+    args: &UpArgs,
+    children: &mut [Supervised; 2],
+    stop: &std::sync::atomic::AtomicBool,
+) -> Result<()> {
+    for c in children.iter_mut() {
+        c.spawn()?;
+    }
+    let client = common.client()?;
+    let mut raw = client.subscribe_raw()?;
+    let mut filtered = client.subscribe_filtered()?;
+    let tty = std::io::stderr().is_terminal();
+    let every = if tty {
+        Duration::from_secs(1)
+    } else if args.status_every > 0.0 {
+        Duration::from_secs_f64(args.status_every)
+    } else {
+        Duration::MAX
+    };
+    let mut latency = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3)?;
+    let mut window_start = Instant::now();
+    let (mut n_raw, mut n_filtered) = (0u64, 0u64);
+    while !stop.load(Ordering::Relaxed) {
+        for c in children.iter_mut() {
+            c.check()?;
+        }
+        for s in raw.drain() {
+            drop(s?);
+            n_raw += 1;
+        }
+        for s in filtered.drain() {
+            let s = s?;
+            let _ = latency.record(monotonic_ns().saturating_sub(s.raw_publish_ns).max(1));
+            n_filtered += 1;
+        }
+        let el = window_start.elapsed();
+        if el >= every {
+            let secs = el.as_secs_f64();
+            let (r, f) = (raw.stats(), filtered.stats());
+            let line = format!(
+                "raw {:7.1} Hz  filtered {:7.1} Hz  latency p50 {:6.1} µs p99 {:6.1} µs  missed raw {} filtered {}  sessions {}  restarts driver {} filter {}",
+                n_raw as f64 / secs,
+                n_filtered as f64 / secs,
+                latency.value_at_quantile(0.5) as f64 / 1e3,
+                latency.value_at_quantile(0.99) as f64 / 1e3,
+                r.missed,
+                f.missed,
+                r.sessions,
+                children[0].restarts,
+                children[1].restarts,
+            );
+            if tty {
+                eprint!("\r\x1b[2K{line}");
+            } else {
+                eprintln!("{line}");
+            }
+            latency.reset();
+            n_raw = 0;
+            n_filtered = 0;
+            window_start = Instant::now();
+        }
+        // Sleep on the topics' events (not a poll), waking at least every 20 ms to supervise.
+        mti_client::wait_any(&[&raw, &filtered], Duration::from_millis(20))?;
+    }
+    Ok(())
+}
