@@ -115,6 +115,10 @@ pub struct TriadParams {
     pub bias_corr_time_s: f64,
     /// Rate random walk K, u/√s. Default gyr 3e-6, acc 2e-5. Sets the default `q_a` = K²/f_s.
     pub rate_random_walk: f64,
+    /// Largest plausible |value|, u: a sample beyond it is absurd and treated like a
+    /// non-finite one (the axis only predicts; `NONFINITE_INPUT`). Default gyr 100 rad/s
+    /// (MTi-10 ranges reach 35 rad/s), acc 1000 m/s² (they reach 200 m/s²).
+    pub max_abs: f64,
     /// Measurement noise R0, u². Default: derived, N²·f_s.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub r0: Option<f64>,
@@ -181,11 +185,13 @@ impl TriadParams {
     /// K = 2e-5 m/s²/√s (the simulator's levels).
     pub fn mti10_acc() -> Self {
         const G: f64 = 9.80665;
-        Self::with_figures(80e-6 * G, 40e-6 * G, 60.0, 2.0e-5)
+        let mut p = Self::with_figures(80e-6 * G, 40e-6 * G, 60.0, 2.0e-5);
+        p.max_abs = 1000.0;
+        p
     }
 
     /// The default parameters for given noise figures: N in u/√Hz, B in u, τ_c in s,
-    /// K in u/√s.
+    /// K in u/√s; `max_abs` 100.
     pub fn with_figures(
         noise_density: f64,
         bias_instability: f64,
@@ -197,6 +203,7 @@ impl TriadParams {
             bias_instability,
             bias_corr_time_s,
             rate_random_walk,
+            max_abs: 100.0,
             r0: None,
             q_a: None,
             q_b: None,
@@ -225,6 +232,7 @@ impl TriadParams {
         chk("bias_instability", self.bias_instability, 0.0, 1e6)?;
         chk("bias_corr_time_s", self.bias_corr_time_s, 1e-6, 1e12)?;
         chk("rate_random_walk", self.rate_random_walk, 0.0, 1e6)?;
+        chk("max_abs", self.max_abs, 1e-9, f64::MAX)?;
         if let Some(v) = self.r0 {
             chk("r0", v, 1e-30, 1e12)?;
         }

@@ -239,12 +239,16 @@ fn supervise(
     children: &mut [Supervised; 2],
     stop: &std::sync::atomic::AtomicBool,
 ) -> Result<()> {
-    for c in children.iter_mut() {
-        c.spawn()?;
-    }
+    // The status subscriptions exist before the children start, so no child ever meets a
+    // half-created node of ours (iceoryx2 would report it as dead and try to clean it).
     let client = common.client()?;
     let mut raw = client.subscribe_raw()?;
     let mut filtered = client.subscribe_filtered()?;
+    for c in children.iter_mut() {
+        c.spawn()?;
+        // Stagger the starts: a node scanned while half-created reads as dead to iceoryx2.
+        std::thread::sleep(Duration::from_millis(50));
+    }
     let tty = std::io::stderr().is_terminal();
     let every = if tty {
         Duration::from_secs(1)

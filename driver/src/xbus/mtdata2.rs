@@ -124,7 +124,7 @@ impl CoordSys {
 }
 
 /// The MTData2 output types this codec knows (`docs/xbus.md`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum DataType {
     /// 0x0810, °C, 1 value.
     Temperature,

@@ -161,11 +161,14 @@ impl Axis {
         kv
     }
 
-    /// Whether state and covariance are finite and tr P ≤ `p_bound`.
+    /// Whether |a|, |b| ≤ `x_bound` (so finite), P is finite and tr P ≤ `p_bound`.
     #[inline]
-    pub fn healthy(&self, p_bound: f64) -> bool {
+    pub fn healthy(&self, x_bound: f64, p_bound: f64) -> bool {
         let tr = self.p[0] + self.p[2];
-        self.x[0].is_finite() && self.x[1].is_finite() && self.p[1].is_finite() && tr <= p_bound
+        self.x[0].abs() <= x_bound
+            && self.x[1].abs() <= x_bound
+            && self.p[1].is_finite()
+            && tr <= p_bound
     }
 }
 

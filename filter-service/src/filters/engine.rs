@@ -30,6 +30,8 @@ pub(crate) struct Mode {
 
 /// tr P beyond this many times max(R0, P0) counts as divergence.
 const P_BOUND_FACTOR: f64 = 1e12;
+/// |a| or |b| beyond this many times `max_abs` counts as a runaway state.
+const X_BOUND_FACTOR: f64 = 1e3;
 /// The largest time step used per predicted sample, s: longer pauses predict as this long.
 const MAX_STEP_S: f64 = 10.0;
 
@@ -63,6 +65,8 @@ pub(crate) struct Core {
     period_s: f64,
     /// Divergence bound on tr P per triad, u².
     p_bound: [f64; 2],
+    /// Runaway bound on |a|, |b| per triad, u.
+    x_bound: [f64; 2],
 }
 
 impl Core {
@@ -77,12 +81,14 @@ impl Core {
             TriadResolved::resolve(&config.acc, rate_hz),
         ];
         let p_bound = params.map(|p| P_BOUND_FACTOR * p.r0.max(p.p0));
+        let x_bound = params.map(|p| X_BOUND_FACTOR * p.max_abs);
         Ok(Core {
             mode,
             params,
             axes: [Axis::EMPTY; 6],
             period_s: 1.0 / rate_hz,
             p_bound,
+            x_bound,
         })
     }
 
@@ -111,7 +117,7 @@ impl Core {
             for (i, &zi) in z.iter().enumerate() {
                 let k = 3 * t + i;
                 self.axes[k] = Axis::EMPTY;
-                if zi.is_finite() {
+                if zi.abs() <= self.params[t].max_abs {
                     self.start_axis(k, zi);
                 } else {
                     out.flags |= fl::NONFINITE_INPUT;
@@ -173,6 +179,8 @@ impl Core {
             q_scale: dt * p.rate_hz,
         };
         let base = 3 * t;
+        // A value is usable when finite and not absurd (the comparison is false for NaN).
+        let ok = z.map(|zi| zi.abs() <= p.max_abs);
         // Steps 1–2 per axis.
         let mut meas = [false; 3];
         let mut v = [0.0; 3];
@@ -184,7 +192,7 @@ impl Core {
             if ax.live {
                 ax.predict(&pr);
             }
-            if !z[i].is_finite() {
+            if !ok[i] {
                 out.flags |= fl::NONFINITE_INPUT;
             } else if ax.live {
                 meas[i] = true;
@@ -270,9 +278,10 @@ impl Core {
         for i in 0..3 {
             let k = base + i;
             let ax = &self.axes[k];
-            if ax.live && !(ax.healthy(self.p_bound[t]) && ax.output().is_finite()) {
+            if ax.live && !(ax.healthy(self.x_bound[t], self.p_bound[t]) && ax.output().is_finite())
+            {
                 out.flags |= fl::DIVERGENCE_RESET;
-                self.axes[k] = if z[i].is_finite() {
+                self.axes[k] = if ok[i] {
                     Axis::start(z[i], p.p0, p.r0, [p.q_a, p.q_b], p.b, p.b_q)
                 } else {
                     Axis::EMPTY

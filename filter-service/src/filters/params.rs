@@ -16,6 +16,8 @@ pub const BI_ALLAN_FACTOR: f64 = 0.664;
 pub struct TriadResolved {
     /// Stream rate f_s the per-sample values refer to, Hz.
     pub rate_hz: f64,
+    /// Largest plausible |value|, u (beyond: treated as non-finite).
+    pub max_abs: f64,
     /// Measurement noise R0, u².
     pub r0: f64,
     /// Process noise of `a` per sample at f_s, u².
@@ -71,6 +73,7 @@ impl TriadResolved {
         });
         Self {
             rate_hz,
+            max_abs: p.max_abs,
             r0,
             q_a,
             q_b,
