@@ -22,6 +22,11 @@
 //! assert_eq!(filtered.stats().received, 0);
 //! # drop(filtered); drop(client);
 //! # let _ = std::fs::remove_dir_all(&transport.root_path);
+//! # for f in std::fs::read_dir("/dev/shm")?.flatten() {
+//! #     if f.file_name().to_string_lossy().starts_with(&transport.prefix) {
+//! #         std::fs::remove_file(f.path())?;
+//! #     }
+//! # }
 //! # Ok(())
 //! # }
 //! ```

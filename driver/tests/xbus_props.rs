@@ -70,12 +70,6 @@ fn oracle(bytes: &[u8]) -> Vec<(u8, Vec<u8>)> {
     out
 }
 
-/// Whether `good` appears in `all` as a subsequence.
-fn is_subsequence(good: &[(u8, Vec<u8>)], all: &[(u8, Vec<u8>)]) -> bool {
-    let mut it = all.iter();
-    good.iter().all(|g| it.any(|a| a == g))
-}
-
 /// No position inside the injected ranges starts a valid frame (so nothing injected can
 /// swallow a good frame).
 fn injected_never_valid(bytes: &[u8], injected: &[(usize, usize)]) -> bool {

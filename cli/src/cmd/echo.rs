@@ -24,16 +24,29 @@ pub struct EchoArgs {
     json: bool,
 }
 
-/// Runs `mti echo`.
+/// Runs `mti echo`. A closed stdout (`mti echo … | head`) ends it quietly.
 pub fn run(common: &Common, args: EchoArgs) -> Result<()> {
+    let result = echo_topic(common, &args);
+    match result {
+        Err(e)
+            if e.downcast_ref::<std::io::Error>()
+                .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe) =>
+        {
+            Ok(())
+        }
+        other => other,
+    }
+}
+
+fn echo_topic(common: &Common, args: &EchoArgs) -> Result<()> {
     match args.topic {
-        Topic::Raw => echo::<RawImuSample>(common, &args, |s| {
+        Topic::Raw => echo::<RawImuSample>(common, args, |s| {
             format!(
                 "raw seq {} acc [{:+.4} {:+.4} {:+.4}] m/s² gyr [{:+.5} {:+.5} {:+.5}] rad/s",
                 s.seq, s.acc[0], s.acc[1], s.acc[2], s.gyr[0], s.gyr[1], s.gyr[2]
             )
         }),
-        Topic::Filtered => echo::<FilteredImuSample>(common, &args, |s| {
+        Topic::Filtered => echo::<FilteredImuSample>(common, args, |s| {
             format!(
                 "filtered seq {} acc [{:+.4} {:+.4} {:+.4}] m/s² gyr [{:+.5} {:+.5} {:+.5}] rad/s flags {:#x}",
                 s.seq, s.acc[0], s.acc[1], s.acc[2], s.gyr[0], s.gyr[1], s.gyr[2], s.flags

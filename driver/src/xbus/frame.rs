@@ -41,6 +41,13 @@ pub enum FrameError {
         /// The limit (bytes).
         max: usize,
     },
+    /// An extended length below 255: the extended form is only used for payloads of 255 bytes
+    /// or more, so this header is treated as impossible.
+    #[error("extended length {len} below 255 (non-canonical header)")]
+    NonCanonicalLength {
+        /// The extended length (bytes).
+        len: usize,
+    },
     /// The bytes after the preamble do not sum to 0 mod 256.
     #[error("bad checksum: bytes after the preamble sum to {sum:#04x}, not 0")]
     BadChecksum {
@@ -141,8 +148,8 @@ enum Candidate {
     Incomplete,
     /// Not `FA FF`.
     NotPreamble,
-    /// Length beyond the maximum.
-    BadHeader,
+    /// Length beyond the maximum, or an extended length below 255.
+    BadHeader(usize),
     /// Checksum mismatch.
     BadChecksum(u8),
 }
@@ -170,8 +177,8 @@ fn examine(buf: &[u8], max_payload: usize) -> Candidate {
     } else {
         (4, usize::from(len))
     };
-    if plen > max_payload {
-        return Candidate::BadHeader;
+    if plen > max_payload || (start == 6 && plen < usize::from(EXTENDED_LEN)) {
+        return Candidate::BadHeader(plen);
     }
     let end = start + plen;
     let total = end + 1;
@@ -191,7 +198,7 @@ fn examine(buf: &[u8], max_payload: usize) -> Candidate {
 }
 
 /// Parses one complete frame at the start of `buf`, returning it and the number of bytes it
-/// occupies. Extended lengths up to [`MAX_ENCODABLE_PAYLOAD`] are accepted.
+/// occupies. Extended lengths from 255 up to [`MAX_ENCODABLE_PAYLOAD`] are accepted.
 ///
 /// # Errors
 /// [`FrameError`] when the buffer does not start with a whole valid frame.
@@ -227,9 +234,11 @@ pub fn parse_frame(buf: &[u8]) -> Result<(Frame<'_>, usize), FrameError> {
             buf.first().copied().unwrap_or(0),
             buf.get(1).copied().unwrap_or(0),
         )),
-        // Unreachable with the u16 maximum, kept for completeness.
-        Candidate::BadHeader => Err(FrameError::TooLong {
-            len: usize::MAX,
+        Candidate::BadHeader(len) if len < usize::from(EXTENDED_LEN) => {
+            Err(FrameError::NonCanonicalLength { len })
+        }
+        Candidate::BadHeader(len) => Err(FrameError::TooLong {
+            len,
             max: MAX_ENCODABLE_PAYLOAD,
         }),
         Candidate::BadChecksum(sum) => Err(FrameError::BadChecksum { sum }),
@@ -243,7 +252,8 @@ pub struct DecoderStats {
     pub frames: u64,
     /// Frame candidates (`FA FF` + plausible header) rejected for their checksum.
     pub bad_checksums: u64,
-    /// Frame candidates rejected because the claimed payload exceeds the maximum.
+    /// Frame candidates rejected for an impossible header: a claimed payload over the maximum,
+    /// or an extended length below 255.
     pub bad_headers: u64,
     /// Bytes consumed that were not part of a valid frame (bytes; garbage, failed candidates).
     pub bytes_skipped: u64,
@@ -256,7 +266,9 @@ pub struct DecoderStats {
 /// Push bytes with [`push`](Self::push), then take frames with
 /// [`next_frame`](Self::next_frame) until it returns `None`. A rejected candidate (bad
 /// checksum, impossible length) makes the scan resume one byte after its preamble, so a false
-/// `FA FF` inside a payload never swallows the good frames behind it. At end of input call
+/// `FA FF` inside a payload never swallows the good frames behind it. Impossible headers are
+/// a claimed payload over the maximum and an extended length below 255 (the extended form is
+/// only used from 255 bytes on, so such a header is not a frame). At end of input call
 /// [`finish`](Self::finish) so a dangling incomplete candidate is given up and the bytes
 /// behind its preamble are still scanned.
 ///
@@ -388,7 +400,7 @@ impl FrameDecoder {
                     return None;
                 }
                 Candidate::NotPreamble => self.skip(1),
-                Candidate::BadHeader => {
+                Candidate::BadHeader(_) => {
                     self.stats.bad_headers += 1;
                     self.skip(1);
                 }
@@ -442,6 +454,18 @@ mod tests {
         let f = frame_bytes(0x36, &[0u8; 255]).unwrap();
         assert_eq!(f[3], 0xFF);
         assert_eq!(parse_frame(&f).unwrap().0.payload.len(), 255);
+        // An extended length below 255 is not a frame, even with a correct checksum.
+        let f = [0xFA, 0xFF, 0x03, 0xFF, 0x00, 0x00, 0xFF];
+        assert_eq!(
+            parse_frame(&f),
+            Err(FrameError::NonCanonicalLength { len: 0 })
+        );
+        let mut d = FrameDecoder::new();
+        d.push(&f);
+        d.finish();
+        assert!(d.next_frame().is_none());
+        assert_eq!(d.stats().bad_headers, 1);
+        assert_eq!(d.stats().bytes_skipped, 7);
     }
 
     #[test]

@@ -564,14 +564,6 @@ impl Floats {
     pub fn as_slice(&self) -> &[f64] {
         self.vals.get(..self.len).unwrap_or_default()
     }
-
-    fn take<const N: usize>(&self) -> [f64; N] {
-        let mut out = [0.0; N];
-        for (o, v) in out.iter_mut().zip(self.vals.iter()) {
-            *o = *v;
-        }
-        out
-    }
 }
 
 /// The decoded value of a known packet.
@@ -611,11 +603,7 @@ fn read_floats(data: &[u8], precision: Precision, n: usize) -> Option<Floats> {
         Precision::Fp1632 => {
             let (chunks, _) = data.as_chunks::<6>();
             for (v, c) in vals.iter_mut().zip(chunks) {
-                let [f0, f1, f2, f3, i0, i1] = *c;
-                let frac = u32::from_be_bytes([f0, f1, f2, f3]);
-                let int = i16::from_be_bytes([i0, i1]);
-                let fixed = (i64::from(int) << 32) | i64::from(frac);
-                *v = fixed as f64 / FP1632_SCALE;
+                *v = fp1632(c);
             }
         }
         Precision::Float64 => {
@@ -626,6 +614,48 @@ fn read_floats(data: &[u8], precision: Precision, n: usize) -> Option<Floats> {
         }
     }
     Some(Floats { vals, len: n })
+}
+
+/// Decodes `data` as exactly `N` values of `precision`.
+#[inline]
+fn floats<const N: usize>(data: &[u8], precision: Precision) -> Option<[f64; N]> {
+    if data.len() != N * precision.value_size() {
+        return None;
+    }
+    let mut vals = [0.0f64; N];
+    match precision {
+        Precision::Float32 => {
+            for (v, c) in vals.iter_mut().zip(data.as_chunks::<4>().0) {
+                *v = f64::from(f32::from_be_bytes(*c));
+            }
+        }
+        Precision::Fp1220 => {
+            for (v, c) in vals.iter_mut().zip(data.as_chunks::<4>().0) {
+                *v = f64::from(i32::from_be_bytes(*c)) / FP1220_SCALE;
+            }
+        }
+        Precision::Fp1632 => {
+            for (v, c) in vals.iter_mut().zip(data.as_chunks::<6>().0) {
+                *v = fp1632(c);
+            }
+        }
+        Precision::Float64 => {
+            for (v, c) in vals.iter_mut().zip(data.as_chunks::<8>().0) {
+                *v = f64::from_be_bytes(*c);
+            }
+        }
+    }
+    Some(vals)
+}
+
+/// One fixed 16.32 value: 32-bit fraction (BE), then 16-bit signed integer part (BE).
+#[inline]
+fn fp1632(c: &[u8; 6]) -> f64 {
+    let [f0, f1, f2, f3, i0, i1] = *c;
+    let frac = u32::from_be_bytes([f0, f1, f2, f3]);
+    let int = i16::from_be_bytes([i0, i1]);
+    let fixed = (i64::from(int) << 32) | i64::from(frac);
+    fixed as f64 / FP1632_SCALE
 }
 
 impl<'a> Packet<'a> {
@@ -981,6 +1011,27 @@ impl MtData2 {
     /// [`MtData2Error`] on a truncated packet or a size that does not fit the type.
     pub fn decode(payload: &[u8]) -> Result<Self, MtData2Error> {
         let mut m = MtData2::default();
+        m.decode_packets(payload)?;
+        Ok(m)
+    }
+
+    /// Like [`decode`](Self::decode), but into `self` (cleared first), reusing the
+    /// allocation of [`unknown`](Self::unknown).
+    ///
+    /// # Errors
+    /// As [`decode`](Self::decode); `self` then holds the packets before the bad one.
+    pub fn decode_into(&mut self, payload: &[u8]) -> Result<(), MtData2Error> {
+        let mut unknown = std::mem::take(&mut self.unknown);
+        unknown.clear();
+        *self = MtData2 {
+            unknown,
+            ..MtData2::default()
+        };
+        self.decode_packets(payload)
+    }
+
+    fn decode_packets(&mut self, payload: &[u8]) -> Result<(), MtData2Error> {
+        let m = self;
         for p in packets(payload) {
             let p = p?;
             let Some(ty) = p.xdi.data_type() else {
@@ -990,49 +1041,77 @@ impl MtData2 {
                 });
                 continue;
             };
-            let Some(v) = p.value()? else { continue };
-            match (ty, v) {
-                (DataType::PacketCounter, Value::U16(x)) => m.packet_counter = Some(x),
-                (DataType::SampleTimeFine, Value::U32(x)) => m.sample_time_fine = Some(x),
-                (DataType::SampleTimeCoarse, Value::U32(x)) => m.sample_time_coarse = Some(x),
-                (DataType::BaroPressure, Value::U32(x)) => m.baro_pressure = Some(x),
-                (DataType::StatusWord, Value::U32(x)) => m.status_word = Some(x),
-                (DataType::StatusByte, Value::U8(x)) => m.status_byte = Some(x),
-                (DataType::UtcTime, Value::Utc(x)) => m.utc_time = Some(x),
-                (ty, Value::Floats(f)) => {
-                    let coord = p.xdi.coord_sys();
-                    match ty {
-                        DataType::Temperature => m.temperature = Some(f.take::<1>()[0]),
-                        DataType::Quaternion => {
-                            m.quaternion = Some(f.take());
-                            m.orientation_coord = Some(coord);
-                        }
-                        DataType::RotationMatrix => {
-                            m.rotation_matrix = Some(f.take());
-                            m.orientation_coord = Some(coord);
-                        }
-                        DataType::EulerAngles => {
-                            m.euler_angles = Some(f.take());
-                            m.orientation_coord = Some(coord);
-                        }
-                        DataType::DeltaV => m.delta_v = Some(f.take()),
-                        DataType::Acceleration => m.acceleration = Some(f.take()),
-                        DataType::FreeAcceleration => m.free_acceleration = Some(f.take()),
-                        DataType::AccelerationHr => m.acceleration_hr = Some(f.take()),
-                        DataType::RateOfTurn => m.rate_of_turn = Some(f.take()),
-                        DataType::DeltaQ => m.delta_q = Some(f.take()),
-                        DataType::RateOfTurnHr => m.rate_of_turn_hr = Some(f.take()),
-                        DataType::MagneticField => m.magnetic_field = Some(f.take()),
-                        DataType::VelocityXyz => {
-                            m.velocity_xyz = Some(f.take());
-                            m.velocity_coord = Some(coord);
-                        }
-                        _ => {}
-                    }
+            let d = p.data;
+            let prec = p.xdi.precision();
+            let mismatch = || MtData2Error::SizeMismatch {
+                xdi: p.xdi.0,
+                name: ty.name(),
+                expected: ty.data_size(prec),
+                actual: d.len(),
+            };
+            let u32_of = || match *d {
+                [a, b, c, e] => Ok(u32::from_be_bytes([a, b, c, e])),
+                _ => Err(mismatch()),
+            };
+            match ty {
+                DataType::PacketCounter => match *d {
+                    [a, b] => m.packet_counter = Some(u16::from_be_bytes([a, b])),
+                    _ => return Err(mismatch()),
+                },
+                DataType::StatusByte => match *d {
+                    [b] => m.status_byte = Some(b),
+                    _ => return Err(mismatch()),
+                },
+                DataType::SampleTimeFine => m.sample_time_fine = Some(u32_of()?),
+                DataType::SampleTimeCoarse => m.sample_time_coarse = Some(u32_of()?),
+                DataType::BaroPressure => m.baro_pressure = Some(u32_of()?),
+                DataType::StatusWord => m.status_word = Some(u32_of()?),
+                DataType::UtcTime => {
+                    let arr: &[u8; 12] = d.try_into().map_err(|_| mismatch())?;
+                    m.utc_time = Some(UtcTime::from_bytes(arr));
                 }
-                _ => {}
+                DataType::Temperature => {
+                    let [t] = floats::<1>(d, prec).ok_or_else(mismatch)?;
+                    m.temperature = Some(t);
+                }
+                DataType::Quaternion => {
+                    m.quaternion = Some(floats(d, prec).ok_or_else(mismatch)?);
+                    m.orientation_coord = Some(p.xdi.coord_sys());
+                }
+                DataType::RotationMatrix => {
+                    m.rotation_matrix = Some(floats(d, prec).ok_or_else(mismatch)?);
+                    m.orientation_coord = Some(p.xdi.coord_sys());
+                }
+                DataType::EulerAngles => {
+                    m.euler_angles = Some(floats(d, prec).ok_or_else(mismatch)?);
+                    m.orientation_coord = Some(p.xdi.coord_sys());
+                }
+                DataType::VelocityXyz => {
+                    m.velocity_xyz = Some(floats(d, prec).ok_or_else(mismatch)?);
+                    m.velocity_coord = Some(p.xdi.coord_sys());
+                }
+                DataType::DeltaV => m.delta_v = Some(floats(d, prec).ok_or_else(mismatch)?),
+                DataType::Acceleration => {
+                    m.acceleration = Some(floats(d, prec).ok_or_else(mismatch)?);
+                }
+                DataType::FreeAcceleration => {
+                    m.free_acceleration = Some(floats(d, prec).ok_or_else(mismatch)?);
+                }
+                DataType::AccelerationHr => {
+                    m.acceleration_hr = Some(floats(d, prec).ok_or_else(mismatch)?);
+                }
+                DataType::RateOfTurn => {
+                    m.rate_of_turn = Some(floats(d, prec).ok_or_else(mismatch)?);
+                }
+                DataType::DeltaQ => m.delta_q = Some(floats(d, prec).ok_or_else(mismatch)?),
+                DataType::RateOfTurnHr => {
+                    m.rate_of_turn_hr = Some(floats(d, prec).ok_or_else(mismatch)?);
+                }
+                DataType::MagneticField => {
+                    m.magnetic_field = Some(floats(d, prec).ok_or_else(mismatch)?);
+                }
             }
         }
-        Ok(m)
+        Ok(())
     }
 }

@@ -95,29 +95,37 @@ impl Axis {
             self.p[1] *= phi;
             self.p[2] = phi * phi * self.p[2] + qb;
         } else {
-            let n = f64::from(pr.n);
-            let phi_n = phi.powf(n);
-            let phi2 = phi * phi;
-            self.x[0] += n * self.q_mean[0];
-            self.x[1] = phi_n * self.x[1] + self.q_mean[1] * geometric(phi, phi_n, n);
-            self.p[0] += n * qa;
-            self.p[1] *= phi_n;
-            self.p[2] = phi_n * phi_n * self.p[2] + qb * geometric(phi2, phi_n * phi_n, n);
+            self.predict_many(pr);
         }
+    }
+
+    /// [`Axis::predict`] over n > 1 steps in closed form: A^n and the geometric sums of Q.
+    #[cold]
+    #[inline(never)]
+    fn predict_many(&mut self, pr: &Predict) {
+        let qa = self.q[0] * pr.q_scale;
+        let qb = self.q[1] * pr.q_scale;
+        let phi = pr.phi;
+        let n = f64::from(pr.n);
+        let phi_n = phi.powf(n);
+        let phi2 = phi * phi;
+        self.x[0] += n * self.q_mean[0];
+        self.x[1] = phi_n * self.x[1] + self.q_mean[1] * geometric(phi, phi_n, n);
+        self.p[0] += n * qa;
+        self.p[1] *= phi_n;
+        self.p[2] = phi_n * phi_n * self.p[2] + qb * geometric(phi2, phi_n * phi_n, n);
     }
 
     /// Step 5's forgetting weight d_k = (1 − b)/(1 − b^(k+1)) for the next R̂ update.
     #[inline]
     pub fn next_d(&mut self, b: f64) -> f64 {
-        self.r_pow *= b;
-        (1.0 - b) / (1.0 - self.r_pow)
+        forgetting(b, &mut self.r_pow)
     }
 
     /// The same for the Q̂ / q̂ sequence.
     #[inline]
     pub fn next_dq(&mut self, b_q: f64) -> f64 {
-        self.q_pow *= b_q;
-        (1.0 - b_q) / (1.0 - self.q_pow)
+        forgetting(b_q, &mut self.q_pow)
     }
 
     /// Step 6 with factor α, noise R̂ = `r`, innovation `v` and s = H P⁻ Hᵀ: the gain of P⁻
@@ -130,8 +138,9 @@ impl Axis {
         let u0 = p00 + p01;
         let u1 = p01 + p11;
         let den = s + alpha * r;
-        let k0 = u0 / den;
-        let k1 = u1 / den;
+        let inv = 1.0 / den;
+        let k0 = u0 * inv;
+        let k1 = u1 * inv;
         // M = I − K H
         let m00 = 1.0 - k0;
         let m01 = -k0;
@@ -145,7 +154,7 @@ impl Axis {
         let j01 = 0.5 * (a00 * m10 + a01 * m11 + a10 * m00 + a11 * m01);
         let j11 = a10 * m10 + a11 * m11;
         let g = if alpha < 1.0 && s > 0.0 {
-            (1.0 - alpha) * alpha * r * r / (s * den * den)
+            (1.0 - alpha) * alpha * r * r * inv * inv / s
         } else {
             0.0
         };
@@ -170,6 +179,22 @@ impl Axis {
             && self.p[1].is_finite()
             && tr <= p_bound
     }
+}
+
+/// Advances `pow` = b^k to b^(k+1) and returns d = (1 − b)/(1 − b^(k+1)). Once b^(k+1) is
+/// below f64 resolution it is held at 0 (d = 1 − b): no division, and no subnormal numbers,
+/// which cost ~100 cycles per multiplication.
+#[inline]
+fn forgetting(b: f64, pow: &mut f64) -> f64 {
+    if *pow == 0.0 {
+        return 1.0 - b;
+    }
+    *pow *= b;
+    if *pow < 1e-17 {
+        *pow = 0.0;
+        return 1.0 - b;
+    }
+    (1.0 - b) / (1.0 - *pow)
 }
 
 /// Σ_{j<n} ρ^j = (1 − ρ^n)/(1 − ρ), or n when ρ = 1; `rho_n` = ρ^n.

@@ -116,13 +116,14 @@ impl Core {
         for (t, z) in [gyr, acc].into_iter().enumerate() {
             for (i, &zi) in z.iter().enumerate() {
                 let k = 3 * t + i;
-                self.axes[k] = Axis::EMPTY;
-                if zi.abs() <= self.params[t].max_abs {
-                    self.start_axis(k, zi);
+                let p = &self.params[t];
+                self.axes[k] = if zi.abs() <= p.max_abs {
+                    start_axis(p, zi)
                 } else {
                     out.flags |= fl::NONFINITE_INPUT;
-                }
-                self.write_axis(k, zi, out);
+                    Axis::EMPTY
+                };
+                write_axis(&self.axes[k], p, k, zi, out);
             }
         }
     }
@@ -140,39 +141,10 @@ impl Core {
         self.step_triad(1, &input.acc, n, dt, out);
     }
 
-    /// Starts axis `k` at a finite measurement `z`: x0 = [z, 0] (`first`), or [x0, 0] followed
-    /// by a plain (α = 1, R0) update with `z`.
-    fn start_axis(&mut self, k: usize, z: f64) {
-        let p = &self.params[k / 3];
-        let x0 = match p.x0 {
-            InitialState::First => z,
-            InitialState::Value(v) => v,
-        };
-        let ax = &mut self.axes[k];
-        *ax = Axis::start(x0, p.p0, p.r0, [p.q_a, p.q_b], p.b, p.b_q);
-        if let InitialState::Value(_) = p.x0 {
-            let s = ax.hph();
-            ax.update(1.0, p.r0, z - ax.output(), s);
-        }
-    }
-
-    /// Writes axis `k`'s output: y = H x̂, or the raw value while the axis holds no state.
-    #[inline]
-    fn write_axis(&self, k: usize, z: f64, out: &mut StepOutput) {
-        let a = &self.axes[k];
-        let y = if a.live { a.output() } else { z };
-        if k < 3 {
-            out.gyr[k] = y;
-        } else {
-            out.acc[k - 3] = y;
-        }
-        out.alpha[k] = a.alpha;
-        out.r_hat[k] = if a.live { a.r } else { self.params[k / 3].r0 };
-    }
-
     /// Steps 1–6 for triad `t` (0 gyr, 1 acc) with measurement `z`, `n` predictions of `dt` s.
     fn step_triad(&mut self, t: usize, z: &[f64; 3], n: u32, dt: f64, out: &mut StepOutput) {
-        let p = self.params[t];
+        let p = &self.params[t];
+        let axes = &mut self.axes;
         let pr = Predict {
             n,
             phi: (1.0 - p.beta * dt).clamp(0.0, 1.0),
@@ -187,7 +159,7 @@ impl Core {
         let mut s = [0.0; 3];
         let mut c = [0.0; 3];
         for i in 0..3 {
-            let ax = &mut self.axes[base + i];
+            let ax = &mut axes[base + i];
             ax.alpha = 1.0;
             if ax.live {
                 ax.predict(&pr);
@@ -200,51 +172,52 @@ impl Core {
                 s[i] = ax.hph();
                 c[i] = s[i] + ax.r;
             } else {
-                self.start_axis(base + i, z[i]);
+                *ax = start_axis(p, z[i]);
             }
         }
-        // Steps 3–4.
-        let mut tstat = [0.0; 3];
-        match p.statistic {
-            Statistic::Triad => {
-                let (mut vv, mut cc) = (0.0, 0.0);
-                for i in (0..3).filter(|&i| meas[i]) {
-                    vv += v[i] * v[i];
-                    cc += c[i];
+        // Steps 3–4: α and whether t ≤ c1, per axis (equal over a triad for `triad`).
+        let mut alpha = [1.0; 3];
+        let mut within_c1 = [true; 3];
+        if self.mode.robust || self.mode.noise == NoiseMode::Gated {
+            match p.statistic {
+                Statistic::Triad => {
+                    let (mut vv, mut cc) = (0.0, 0.0);
+                    for i in 0..3 {
+                        if meas[i] {
+                            vv += v[i] * v[i];
+                            cc += c[i];
+                        }
+                    }
+                    let (a, w) = factor(vv, cc, p);
+                    alpha = [a; 3];
+                    within_c1 = [w; 3];
                 }
-                let tt = if cc > 0.0 { (vv / cc).sqrt() } else { 0.0 };
-                tstat = [tt; 3];
+                Statistic::Axis => {
+                    for i in 0..3 {
+                        (alpha[i], within_c1[i]) = factor(v[i] * v[i], c[i], p);
+                    }
+                }
             }
-            Statistic::Axis => {
-                for i in (0..3).filter(|&i| meas[i]) {
-                    tstat[i] = if c[i] > 0.0 {
-                        v[i].abs() / c[i].sqrt()
-                    } else {
-                        0.0
-                    };
-                }
+            if !self.mode.robust {
+                alpha = [1.0; 3];
             }
         }
         for i in (0..3).filter(|&i| meas[i]) {
-            let ti = tstat[i];
-            let alpha = if self.mode.robust {
-                let a = three_segment(ti, p.c0, p.c1, p.alpha_min);
-                if a < 1.0 {
+            let alpha = alpha[i];
+            if self.mode.robust {
+                if alpha < 1.0 {
                     out.flags |= fl::ADAPTIVE_ACTIVE;
                 }
-                if ti > p.c1 || ti.is_nan() {
+                if !within_c1[i] {
                     out.flags |= fl::OUTLIER;
                 }
-                a
-            } else {
-                1.0
-            };
-            let ax = &mut self.axes[base + i];
+            }
+            let ax = &mut axes[base + i];
             // Step 5.
             let feed = match self.mode.noise {
                 NoiseMode::Fixed => None,
                 NoiseMode::Every => Some(v[i] * v[i]),
-                NoiseMode::Gated => (ti <= p.c1).then(|| (v[i] * v[i]).min(p.c1 * p.c1 * c[i])),
+                NoiseMode::Gated => within_c1[i].then(|| (v[i] * v[i]).min(p.c1 * p.c1 * c[i])),
             };
             if let Some(v2) = feed {
                 let d = ax.next_d(p.b);
@@ -277,18 +250,62 @@ impl Core {
         // Robustness: a non-finite or runaway axis restarts from its sample.
         for i in 0..3 {
             let k = base + i;
-            let ax = &self.axes[k];
+            let ax = &mut axes[k];
             if ax.live && !(ax.healthy(self.x_bound[t], self.p_bound[t]) && ax.output().is_finite())
             {
                 out.flags |= fl::DIVERGENCE_RESET;
-                self.axes[k] = if ok[i] {
+                *ax = if ok[i] {
                     Axis::start(z[i], p.p0, p.r0, [p.q_a, p.q_b], p.b, p.b_q)
                 } else {
                     Axis::EMPTY
                 };
             }
-            self.write_axis(k, z[i], out);
+            write_axis(ax, p, k, z[i], out);
         }
+    }
+}
+
+/// Starts an axis at a finite measurement `z`: x0 = [z, 0] (`first`), or [x0, 0] followed by
+/// a plain (α = 1, R0) update with `z`.
+fn start_axis(p: &TriadResolved, z: f64) -> Axis {
+    let x0 = match p.x0 {
+        InitialState::First => z,
+        InitialState::Value(v) => v,
+    };
+    let mut ax = Axis::start(x0, p.p0, p.r0, [p.q_a, p.q_b], p.b, p.b_q);
+    if let InitialState::Value(_) = p.x0 {
+        let s = ax.hph();
+        ax.update(1.0, p.r0, z - ax.output(), s);
+    }
+    ax
+}
+
+/// Writes axis `k`'s output: y = H x̂, or the raw value `z` while the axis holds no state.
+#[inline]
+fn write_axis(a: &Axis, p: &TriadResolved, k: usize, z: f64, out: &mut StepOutput) {
+    let y = if a.live { a.output() } else { z };
+    if k < 3 {
+        out.gyr[k] = y;
+    } else {
+        out.acc[k - 3] = y;
+    }
+    out.alpha[k] = a.alpha;
+    out.r_hat[k] = if a.live { a.r } else { p.r0 };
+}
+
+/// Steps 3–4 from ‖v‖² = `vv` and tr C_v = `cc`: (α, t ≤ c1). Compares t² with c0², c1²
+/// first, so the common case α = 1 needs no division or square root. A NaN gives α_min.
+#[inline]
+fn factor(vv: f64, cc: f64, p: &TriadResolved) -> (f64, bool) {
+    if vv <= p.c0 * p.c0 * cc {
+        (1.0, true)
+    } else if vv <= p.c1 * p.c1 * cc {
+        (
+            three_segment((vv / cc).sqrt(), p.c0, p.c1, p.alpha_min),
+            true,
+        )
+    } else {
+        (p.alpha_min, false)
     }
 }
 
