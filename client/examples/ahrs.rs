@@ -37,7 +37,7 @@ fn main() -> anyhow::Result<()> {
             continue;
         };
         n += 1;
-        if n % 10 == 0 {
+        if n.is_multiple_of(10) {
             let (roll, pitch, yaw) = q.euler_angles();
             println!(
                 "seq {:7}  roll {:+7.2}°  pitch {:+7.2}°  yaw {:+7.2}°",

@@ -208,7 +208,7 @@ proptest! {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut f = build(&cfg, RATE_HZ).expect("build");
         let mut out = StepOutput::default();
-        let mut sample = |rng: &mut ChaCha8Rng| -> ([f64; 3], [f64; 3]) {
+        let sample = |rng: &mut ChaCha8Rng| -> ([f64; 3], [f64; 3]) {
             let mut g = TRUTH_GYR;
             let mut a = TRUTH_ACC;
             for x in &mut g { *x += s[0] * rng.sample::<f64, _>(StandardNormal) }

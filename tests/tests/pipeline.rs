@@ -115,10 +115,10 @@ fn a_driver_restart_is_a_new_session_for_filter_and_clients() -> Result<()> {
             Instant::now() < deadline,
             "no sample of a new session arrived"
         );
-        if let Some(s) = sub.recv_timeout(Duration::from_millis(500))? {
-            if s.session != before[0].session {
-                break (*s, s.new_session);
-            }
+        if let Some(s) = sub.recv_timeout(Duration::from_millis(500))?
+            && s.session != before[0].session
+        {
+            break (*s, s.new_session);
         }
     };
     let (s, new_session) = first_new;

@@ -84,20 +84,21 @@ impl Supervised {
 
     /// Notices a death and schedules the restart.
     fn check(&mut self) -> Result<()> {
-        if let Some(child) = self.child.as_mut() {
-            if let Some(status) = child
+        let exited = match self.child.as_mut() {
+            Some(child) => child
                 .try_wait()
-                .with_context(|| format!("waiting for {}", self.name))?
-            {
-                self.child = None;
-                if self.started.elapsed() >= HEALTHY_AFTER {
-                    self.backoff = MIN_BACKOFF;
-                }
-                tracing::warn!(child = self.name, %status, restart_in_ms = self.backoff.as_millis() as u64, "exited");
-                self.next_start = Instant::now() + self.backoff;
-                self.backoff = (self.backoff * 2).min(MAX_BACKOFF);
-                self.restarts += 1;
+                .with_context(|| format!("waiting for {}", self.name))?,
+            None => None,
+        };
+        if let Some(status) = exited {
+            self.child = None;
+            if self.started.elapsed() >= HEALTHY_AFTER {
+                self.backoff = MIN_BACKOFF;
             }
+            tracing::warn!(child = self.name, %status, restart_in_ms = self.backoff.as_millis() as u64, "exited");
+            self.next_start = Instant::now() + self.backoff;
+            self.backoff = (self.backoff * 2).min(MAX_BACKOFF);
+            self.restarts += 1;
         }
         if self.child.is_none() && Instant::now() >= self.next_start {
             self.spawn()?;

@@ -22,10 +22,11 @@ impl<const BITS: u32> Unwrapper<BITS> {
     /// the counter's range apart).
     pub fn unwrap(&mut self, value: u64) -> u64 {
         let value = value & (Self::MODULUS - 1);
-        if let Some(last) = self.last {
-            if value < last && last - value > Self::MODULUS / 2 {
-                self.high += Self::MODULUS;
-            }
+        if let Some(last) = self.last
+            && value < last
+            && last - value > Self::MODULUS / 2
+        {
+            self.high += Self::MODULUS;
         }
         self.last = Some(value);
         self.high + value

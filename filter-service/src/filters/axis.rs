@@ -134,11 +134,15 @@ impl Axis {
     /// (I − KH) P⁻ (I − KH)ᵀ + (1 − α)α r²/(s (s + α r)²)·u uᵀ + r K Kᵀ. Returns K v.
     #[inline]
     pub fn update(&mut self, alpha: f64, r: f64, v: f64, s: f64) -> [f64; 2] {
+        self.update_with(alpha, r, v, s, 1.0 / (s + alpha * r))
+    }
+
+    /// [`Axis::update`] with `inv` = 1/(s + α r) computed by the caller.
+    #[inline]
+    pub fn update_with(&mut self, alpha: f64, r: f64, v: f64, s: f64, inv: f64) -> [f64; 2] {
         let [p00, p01, p11] = self.p;
         let u0 = p00 + p01;
         let u1 = p01 + p11;
-        let den = s + alpha * r;
-        let inv = 1.0 / den;
         let k0 = u0 * inv;
         let k1 = u1 * inv;
         // M = I − K H

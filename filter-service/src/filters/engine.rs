@@ -128,102 +128,109 @@ impl Core {
         }
     }
 
-    /// One step (steps 1–6 per triad, with the robustness rules).
+    /// One step (steps 1–6 on all six axes, with the robustness rules). Each stage runs over
+    /// the six axes before the next starts, so that their independent dependency chains
+    /// (two divisions each) overlap in the processor.
     pub fn step(&mut self, input: &StepInput, out: &mut StepOutput) {
-        out.flags = if input.missed > 0 { fl::GAP } else { 0 };
+        let mut flags = if input.missed > 0 { fl::GAP } else { 0 };
         let n = input.missed.saturating_add(1);
         let mut dt = input.dt_s / f64::from(n);
         if !(dt.is_finite() && dt > 0.0) {
             dt = self.period_s;
         }
         let dt = dt.min(MAX_STEP_S);
-        self.step_triad(0, &input.gyr, n, dt, out);
-        self.step_triad(1, &input.acc, n, dt, out);
-    }
-
-    /// Steps 1–6 for triad `t` (0 gyr, 1 acc) with measurement `z`, `n` predictions of `dt` s.
-    fn step_triad(&mut self, t: usize, z: &[f64; 3], n: u32, dt: f64, out: &mut StepOutput) {
-        let p = &self.params[t];
+        let params = &self.params;
         let axes = &mut self.axes;
-        let pr = Predict {
+        let pr = params.map(|p| Predict {
             n,
             phi: (1.0 - p.beta * dt).clamp(0.0, 1.0),
             q_scale: dt * p.rate_hz,
-        };
-        let base = 3 * t;
-        // A value is usable when finite and not absurd (the comparison is false for NaN).
-        let ok = z.map(|zi| zi.abs() <= p.max_abs);
-        // Steps 1–2 per axis.
-        let mut meas = [false; 3];
-        let mut v = [0.0; 3];
-        let mut s = [0.0; 3];
-        let mut c = [0.0; 3];
-        for i in 0..3 {
-            let ax = &mut axes[base + i];
+        });
+        let z = [
+            input.gyr[0],
+            input.gyr[1],
+            input.gyr[2],
+            input.acc[0],
+            input.acc[1],
+            input.acc[2],
+        ];
+        // Steps 1–2. A value is usable when finite and not absurd (false for NaN).
+        let mut ok = [false; 6];
+        let mut meas = [false; 6];
+        let mut v = [0.0; 6];
+        let mut s = [0.0; 6];
+        let mut c = [0.0; 6];
+        for i in 0..6 {
+            let p = &params[i / 3];
+            let ax = &mut axes[i];
+            ok[i] = z[i].abs() <= p.max_abs;
             ax.alpha = 1.0;
             if ax.live {
-                ax.predict(&pr);
-            }
-            if !ok[i] {
-                out.flags |= fl::NONFINITE_INPUT;
-            } else if ax.live {
-                meas[i] = true;
-                v[i] = z[i] - ax.output() - ax.r_mean;
-                s[i] = ax.hph();
-                c[i] = s[i] + ax.r;
-            } else {
+                ax.predict(&pr[i / 3]);
+                meas[i] = ok[i];
+            } else if ok[i] {
                 *ax = start_axis(p, z[i]);
             }
+            v[i] = z[i] - ax.output() - ax.r_mean;
+            s[i] = ax.hph();
+            c[i] = s[i] + ax.r;
         }
-        // Steps 3–4: α and whether t ≤ c1, per axis (equal over a triad for `triad`).
-        let mut alpha = [1.0; 3];
-        let mut within_c1 = [true; 3];
+        if ok != [true; 6] {
+            flags |= fl::NONFINITE_INPUT;
+        }
+        // Steps 3–4: α and whether t ≤ c1 (equal over a triad for `triad`).
+        let mut alpha = [1.0; 6];
+        let mut within_c1 = [true; 6];
         if self.mode.robust || self.mode.noise == NoiseMode::Gated {
-            match p.statistic {
-                Statistic::Triad => {
-                    let (mut vv, mut cc) = (0.0, 0.0);
-                    for i in 0..3 {
-                        if meas[i] {
-                            vv += v[i] * v[i];
-                            cc += c[i];
+            for (t, p) in params.iter().enumerate() {
+                let l = 3 * t..3 * t + 3;
+                match p.statistic {
+                    Statistic::Triad => {
+                        let (mut vv, mut cc) = (0.0, 0.0);
+                        for i in l.clone() {
+                            if meas[i] {
+                                vv += v[i] * v[i];
+                                cc += c[i];
+                            }
+                        }
+                        let (a, w) = factor(vv, cc, p);
+                        alpha[l.clone()].fill(a);
+                        within_c1[l].fill(w);
+                    }
+                    Statistic::Axis => {
+                        for i in l {
+                            (alpha[i], within_c1[i]) = factor(v[i] * v[i], c[i], p);
                         }
                     }
-                    let (a, w) = factor(vv, cc, p);
-                    alpha = [a; 3];
-                    within_c1 = [w; 3];
                 }
-                Statistic::Axis => {
-                    for i in 0..3 {
-                        (alpha[i], within_c1[i]) = factor(v[i] * v[i], c[i], p);
+            }
+            if self.mode.robust {
+                for i in 0..6 {
+                    if meas[i] && alpha[i] < 1.0 {
+                        flags |= fl::ADAPTIVE_ACTIVE;
+                    }
+                    if meas[i] && !within_c1[i] {
+                        flags |= fl::OUTLIER;
                     }
                 }
-            }
-            if !self.mode.robust {
-                alpha = [1.0; 3];
+            } else {
+                alpha = [1.0; 6];
             }
         }
-        for i in (0..3).filter(|&i| meas[i]) {
-            let alpha = alpha[i];
-            if self.mode.robust {
-                if alpha < 1.0 {
-                    out.flags |= fl::ADAPTIVE_ACTIVE;
+        // Step 5.
+        if self.mode.noise != NoiseMode::Fixed {
+            let gated = self.mode.noise == NoiseMode::Gated;
+            for i in 0..6 {
+                let p = &params[i / 3];
+                if !meas[i] || (gated && !within_c1[i]) {
+                    continue;
                 }
-                if !within_c1[i] {
-                    out.flags |= fl::OUTLIER;
-                }
-            }
-            let ax = &mut axes[base + i];
-            // Step 5.
-            let feed = match self.mode.noise {
-                NoiseMode::Fixed => None,
-                NoiseMode::Every => Some(v[i] * v[i]),
-                NoiseMode::Gated => within_c1[i].then(|| (v[i] * v[i]).min(p.c1 * p.c1 * c[i])),
-            };
-            if let Some(v2) = feed {
+                let ax = &mut axes[i];
+                let v2 = if gated { (v[i] * v[i]).min(p.c1 * p.c1 * c[i]) } else { v[i] * v[i] };
                 let d = ax.next_d(p.b);
                 let raw = (1.0 - d) * ax.r + d * (v2 - s[i]);
                 if !(raw >= p.r_min && raw <= p.r_max) {
-                    out.flags |= fl::R_CLAMPED;
+                    flags |= fl::R_CLAMPED;
                 }
                 // max/min also map a NaN to the bound.
                 ax.r = raw.max(p.r_min).min(p.r_max);
@@ -231,37 +238,78 @@ impl Core {
                     ax.r_mean = (1.0 - d) * ax.r_mean + d * (v[i] + ax.r_mean);
                 }
             }
-            // Step 6.
-            let kv = ax.update(alpha, ax.r, v[i], s[i]);
-            if self.mode.noise != NoiseMode::Fixed && (p.adapt_q || p.estimate_means) {
-                let dq = ax.next_dq(p.b_q);
-                if p.adapt_q {
-                    let qa = (1.0 - dq) * ax.q[0] + dq * kv[0] * kv[0];
-                    let qb = (1.0 - dq) * ax.q[1] + dq * kv[1] * kv[1];
-                    ax.q = [qa.max(p.q_a).min(p.q_a_max), qb.max(p.q_b).min(p.q_b_max)];
-                }
-                if p.estimate_means {
-                    // q̂ ← (1 − d)q̂ + d(x̂_k − A x̂_{k−1}) with x̂_k − A x̂_{k−1} = K v + q̂.
-                    ax.q_mean[0] += dq * kv[0];
-                    ax.q_mean[1] += dq * kv[1];
+        }
+        // Step 6.
+        let r = [0, 1, 2, 3, 4, 5].map(|i| axes[i].r);
+        let kv = update6(axes, &meas, &alpha, &r, &v, &s);
+        if self.mode.noise != NoiseMode::Fixed {
+            for i in 0..6 {
+                let p = &params[i / 3];
+                if meas[i] && (p.adapt_q || p.estimate_means) {
+                    adapt_q(&mut axes[i], p, kv[i]);
                 }
             }
         }
         // Robustness: a non-finite or runaway axis restarts from its sample.
-        for i in 0..3 {
-            let k = base + i;
-            let ax = &mut axes[k];
+        for i in 0..6 {
+            let t = i / 3;
+            let ax = &mut axes[i];
             if ax.live && !(ax.healthy(self.x_bound[t], self.p_bound[t]) && ax.output().is_finite())
             {
-                out.flags |= fl::DIVERGENCE_RESET;
+                flags |= fl::DIVERGENCE_RESET;
+                let p = &params[t];
                 *ax = if ok[i] {
                     Axis::start(z[i], p.p0, p.r0, [p.q_a, p.q_b], p.b, p.b_q)
                 } else {
                     Axis::EMPTY
                 };
             }
-            write_axis(ax, p, k, z[i], out);
+            write_axis(ax, &params[t], i, z[i], out);
         }
+        out.flags = flags;
+    }
+}
+
+/// Step 6 on the six axes where `meas` is set, each stage over all six: see
+/// [`Axis::update`] (the same arithmetic). Returns K v per axis (0 where not measured).
+#[inline]
+fn update6(
+    axes: &mut [Axis; 6],
+    meas: &[bool; 6],
+    alpha: &[f64; 6],
+    r: &[f64; 6],
+    v: &[f64; 6],
+    s: &[f64; 6],
+) -> [[f64; 2]; 6] {
+    let mut den = [1.0; 6];
+    for i in 0..6 {
+        if meas[i] {
+            den[i] = s[i] + alpha[i] * r[i];
+        }
+    }
+    let inv = den.map(|d| 1.0 / d);
+    let mut kv = [[0.0; 2]; 6];
+    for i in 0..6 {
+        if meas[i] {
+            kv[i] = axes[i].update_with(alpha[i], r[i], v[i], s[i], inv[i]);
+        }
+    }
+    kv
+}
+
+/// The optional Q̂ and q̂ estimates after an update with residual `kv` = K v.
+#[inline]
+fn adapt_q(ax: &mut Axis, p: &TriadResolved, kv: [f64; 2]) {
+    let dq = ax.next_dq(p.b_q);
+    if p.adapt_q {
+        let qa = (1.0 - dq) * ax.q[0] + dq * kv[0] * kv[0];
+        let qb = (1.0 - dq) * ax.q[1] + dq * kv[1] * kv[1];
+        ax.q = [qa.max(p.q_a).min(p.q_a_max), qb.max(p.q_b).min(p.q_b_max)];
+    }
+    if p.estimate_means {
+        // q̂ ← (1 − d)q̂ + d(x̂_k − A x̂_{k−1}) with x̂_k − A x̂_{k−1} = K v + q̂.
+        ax.q_mean[0] += dq * kv[0];
+        ax.q_mean[1] += dq * kv[1];
     }
 }
 
