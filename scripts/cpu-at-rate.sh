@@ -7,7 +7,7 @@ rate=${1:-100}
 secs=${2:-30}
 bin=$(cd "$(dirname "$0")/.." && pwd)/target/release
 tmp=$(mktemp -d)
-trap 'kill "$up" 2>/dev/null || true; wait 2>/dev/null || true; rm -rf "$tmp"' EXIT
+trap 'kill "$up" 2>/dev/null || true; wait 2>/dev/null || true; rm -rf "$tmp"; rm -f /dev/shm/mticpu$$_*' EXIT
 cat > "$tmp/mti.toml" <<TOML
 [transport]
 prefix = "mticpu$$_"

@@ -55,6 +55,12 @@ struct Cli {
 enum Command {
     /// Print the effective configuration as TOML and exit.
     ShowConfig,
+    /// Decode a captured Xbus byte stream: one JSON object per message on stdout, then a
+    /// summary line (frames, bad checksums, bytes skipped) on stderr.
+    Decode {
+        /// The capture file, or `-` for standard input.
+        input: String,
+    },
 }
 
 fn main() -> std::process::ExitCode {
@@ -92,7 +98,23 @@ fn load(cli: &Cli) -> Result<(DriverConfig, TransportConfig)> {
     Ok((driver, transport))
 }
 
+fn decode(input: &str) -> Result<()> {
+    let out = std::io::BufWriter::new(std::io::stdout().lock());
+    let summary = if input == "-" {
+        mti_driver::xbus::decode_to_json(std::io::stdin().lock(), out)
+    } else {
+        let file = std::fs::File::open(input).with_context(|| format!("opening {input}"))?;
+        mti_driver::xbus::decode_to_json(std::io::BufReader::new(file), out)
+    };
+    let summary = summary.with_context(|| format!("decoding {input}"))?;
+    eprintln!("{summary}");
+    Ok(())
+}
+
 fn run(cli: Cli) -> Result<()> {
+    if let Some(Command::Decode { input }) = &cli.command {
+        return decode(input);
+    }
     let (driver, transport) = load(&cli)?;
     if let Some(Command::ShowConfig) = cli.command {
         println!(

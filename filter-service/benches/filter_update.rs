@@ -51,9 +51,9 @@ fn fixed_gain(state: &mut [f64; 6], input: &StepInput, out: &mut StepOutput) {
     for i in 0..3 {
         state[i] += K * (input.gyr[i] - state[i]);
         state[i + 3] += K * (input.acc[i] - state[i + 3]);
-        out.gyr[i] = state[i];
-        out.acc[i] = state[i + 3];
     }
+    out.gyr.copy_from_slice(&state[..3]);
+    out.acc.copy_from_slice(&state[3..]);
 }
 
 fn main() {

@@ -19,6 +19,8 @@ Conventions the page leaves open, fixed as mti-filter does (docs: mti-filter's f
 - adapt_q: diag(Q^) <- (1 - dq) Q^ + dq (K v)_i^2, clamped to [Q0, q_max_factor * Q0], with
   dq from b_q and its own count; means: r^ <- (1 - d) r^ + d (z - H x-) alongside R^ (same
   gate), q^ <- (1 - dq) q^ + dq (x^_k - A x^_{k-1}) with A x^_{k-1} = x- - q^.
+- not modelled here (no input reaches them): values beyond `max_abs` count as non-finite, and
+  the divergence reset.
 
 Usage: python3 first_steps.py > first_steps.out
 """

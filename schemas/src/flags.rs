@@ -28,7 +28,8 @@ pub mod filter {
     pub const RESET: u32 = 1 << 0;
     /// Samples were missing before this one (a gap in `seq`); the filter predicted over them.
     pub const GAP: u32 = 1 << 1;
-    /// At least one input value was not finite; those axes only predicted.
+    /// At least one input value was not finite or beyond the triad's `max_abs`; those axes
+    /// only predicted.
     pub const NONFINITE_INPUT: u32 = 1 << 2;
     /// The adaptive factor was below 1 on at least one triad (a manoeuvre or an outlier).
     pub const ADAPTIVE_ACTIVE: u32 = 1 << 3;

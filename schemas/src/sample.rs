@@ -91,7 +91,6 @@ pub struct FilteredImuSample {
 mod tests {
     use super::*;
     use crate::Algorithm;
-    use iceoryx2::prelude::ZeroCopySend as _;
 
     #[test]
     fn layouts_have_no_padding() {

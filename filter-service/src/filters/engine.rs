@@ -226,7 +226,11 @@ impl Core {
                     continue;
                 }
                 let ax = &mut axes[i];
-                let v2 = if gated { (v[i] * v[i]).min(p.c1 * p.c1 * c[i]) } else { v[i] * v[i] };
+                let v2 = if gated {
+                    (v[i] * v[i]).min(p.c1 * p.c1 * c[i])
+                } else {
+                    v[i] * v[i]
+                };
                 let d = ax.next_d(p.b);
                 let raw = (1.0 - d) * ax.r + d * (v2 - s[i]);
                 if !(raw >= p.r_min && raw <= p.r_max) {
