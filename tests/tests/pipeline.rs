@@ -145,3 +145,59 @@ fn a_driver_restart_is_a_new_session_for_filter_and_clients() -> Result<()> {
     );
     Ok(())
 }
+
+#[test]
+fn mti_echo_json_prints_the_design_field_names() -> Result<()> {
+    let inst = Instance::new("")?;
+    let client = inst.client()?;
+    let mut sub = client.subscribe_filtered()?;
+    let _driver = inst.spawn("mti-driver", &["--rate", "200", "--seed", "3"])?;
+    let _filter = inst.spawn("mti-filter", &[])?;
+    take(&mut sub, 1, Duration::from_secs(20))?;
+    let out = std::process::Command::new(mti_tests::bin("mti"))
+        .args(["echo", "filtered", "--count", "5", "--json", "--config"])
+        .arg(&inst.config_path)
+        .output()?;
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout)?;
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 5, "{text}");
+    let mut last_seq = None;
+    for line in lines {
+        let v: serde_json::Value = serde_json::from_str(line)?;
+        for key in [
+            "seq",
+            "session",
+            "stamp_ns",
+            "recv_ns",
+            "raw_publish_ns",
+            "publish_ns",
+            "algorithm",
+            "flags",
+            "acc",
+            "gyr",
+            "mag",
+            "temperature",
+            "alpha",
+            "r_hat",
+        ] {
+            assert!(v.get(key).is_some(), "no `{key}` in {line}");
+        }
+        assert_eq!(v["algorithm"], "msharkf");
+        assert_eq!(v["alpha"].as_array().map(Vec::len), Some(6));
+        assert!(
+            v["r_hat"][0].as_f64().is_some_and(|r| r > 0.0),
+            "r_hat filled: {line}"
+        );
+        let seq = v["seq"].as_u64().unwrap_or(0);
+        if let Some(prev) = last_seq {
+            assert_eq!(seq, prev + 1);
+        }
+        last_seq = Some(seq);
+    }
+    Ok(())
+}
