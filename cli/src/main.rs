@@ -34,11 +34,5 @@ fn main() -> std::process::ExitCode {
         Command::Echo(a) => cmd::echo::run(&cli.common, a),
         Command::Hz(a) => cmd::hz::run(&cli.common, a),
     };
-    match result {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("mti: error: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    mti_schemas::logging::exit_code("mti", result)
 }

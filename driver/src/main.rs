@@ -66,14 +66,7 @@ enum Command {
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     mti_schemas::logging::init(cli.verbose as i8 - cli.quiet as i8);
-    match run(cli) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            tracing::error!("{e:#}");
-            eprintln!("mti-driver: error: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    mti_schemas::logging::exit_code("mti-driver", run(cli))
 }
 
 fn load(cli: &Cli) -> Result<(DriverConfig, TransportConfig)> {

@@ -37,14 +37,7 @@ struct Cli {
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     mti_schemas::logging::init(cli.verbose as i8 - cli.quiet as i8);
-    match run(cli) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            tracing::error!("{e:#}");
-            eprintln!("mti-filter: error: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    mti_schemas::logging::exit_code("mti-filter", run(cli))
 }
 
 fn run(cli: Cli) -> Result<()> {

@@ -87,6 +87,26 @@ pub struct FilteredImuSample {
     pub r_hat: [f64; 6],
 }
 
+impl FilteredImuSample {
+    /// The fields DESIGN.md requires of a filtered sample, as they appear in JSON.
+    pub const DESIGN_FIELDS: [&'static str; 14] = [
+        "seq",
+        "session",
+        "stamp_ns",
+        "recv_ns",
+        "raw_publish_ns",
+        "publish_ns",
+        "algorithm",
+        "flags",
+        "acc",
+        "gyr",
+        "mag",
+        "temperature",
+        "alpha",
+        "r_hat",
+    ];
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -122,22 +142,7 @@ mod tests {
             ..Default::default()
         };
         let v = serde_json::to_value(s).unwrap();
-        for key in [
-            "seq",
-            "session",
-            "stamp_ns",
-            "recv_ns",
-            "raw_publish_ns",
-            "publish_ns",
-            "algorithm",
-            "flags",
-            "acc",
-            "gyr",
-            "mag",
-            "temperature",
-            "alpha",
-            "r_hat",
-        ] {
+        for key in FilteredImuSample::DESIGN_FIELDS {
             assert!(v.get(key).is_some(), "missing {key}");
         }
         assert_eq!(v["algorithm"], "msharkf");

@@ -169,22 +169,7 @@ fn mti_echo_json_prints_the_design_field_names() -> Result<()> {
     let mut last_seq = None;
     for line in lines {
         let v: serde_json::Value = serde_json::from_str(line)?;
-        for key in [
-            "seq",
-            "session",
-            "stamp_ns",
-            "recv_ns",
-            "raw_publish_ns",
-            "publish_ns",
-            "algorithm",
-            "flags",
-            "acc",
-            "gyr",
-            "mag",
-            "temperature",
-            "alpha",
-            "r_hat",
-        ] {
+        for key in FilteredImuSample::DESIGN_FIELDS {
             assert!(v.get(key).is_some(), "no `{key}` in {line}");
         }
         assert_eq!(v["algorithm"], "msharkf");
