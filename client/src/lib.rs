@@ -58,16 +58,6 @@ pub enum ClientError {
     /// A configuration value is out of range.
     #[error(transparent)]
     Config(#[from] mti_schemas::config::ConfigError),
-    /// iceoryx2 failed while receiving or waiting.
-    #[error("iceoryx2 on `{service}`: {what}: {detail}")]
-    Receive {
-        /// The service.
-        service: String,
-        /// What was attempted.
-        what: &'static str,
-        /// iceoryx2's error.
-        detail: String,
-    },
 }
 
 /// A connection to one device's topics: an iceoryx2 node in the configured instance.

@@ -10,7 +10,7 @@ use mti_schemas::config::ClientConfig;
 use mti_schemas::names::Topic;
 use mti_schemas::transport::{
     EVENT_PUBLISHER_DEAD, EVENT_PUBLISHER_DOWN, EVENT_PUBLISHER_UP, EVENT_SAMPLE, Ipc,
-    TopicServices, open_topic,
+    TopicServices, TransportError, open_topic,
 };
 use mti_schemas::{FilteredImuSample, RawImuSample};
 use std::fmt::Debug;
@@ -25,6 +25,8 @@ pub trait ImuSample: Debug + Copy + ZeroCopySend + 'static {
     fn seq(&self) -> u64;
     /// The driver session.
     fn session(&self) -> u64;
+    /// The measurement instant, `CLOCK_MONOTONIC` ns.
+    fn stamp_ns(&self) -> u64;
     /// When the *driver* published the sample (for filtered samples: the raw sample's
     /// publish time), `CLOCK_MONOTONIC` ns: the start of the end-to-end latency.
     fn origin_publish_ns(&self) -> u64;
@@ -38,6 +40,9 @@ impl ImuSample for RawImuSample {
     fn session(&self) -> u64 {
         self.session
     }
+    fn stamp_ns(&self) -> u64 {
+        self.stamp_ns
+    }
     fn origin_publish_ns(&self) -> u64 {
         self.publish_ns
     }
@@ -50,6 +55,9 @@ impl ImuSample for FilteredImuSample {
     }
     fn session(&self) -> u64 {
         self.session
+    }
+    fn stamp_ns(&self) -> u64 {
+        self.stamp_ns
     }
     fn origin_publish_ns(&self) -> u64 {
         self.raw_publish_ns
@@ -288,11 +296,7 @@ fn apply_event(state: &mut PublisherState, id: usize) {
 }
 
 fn receive_error(service: &str, what: &'static str, e: impl Debug) -> ClientError {
-    ClientError::Receive {
-        service: service.to_owned(),
-        what,
-        detail: format!("{e:?}"),
-    }
+    ClientError::Transport(TransportError::iceoryx(what, service, e))
 }
 
 /// Iterator over the samples queued at the time of each call to `next`.

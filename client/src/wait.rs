@@ -4,7 +4,7 @@ use crate::ClientError;
 use crate::subscription::{ImuSample, Subscription};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
-use mti_schemas::transport::Ipc;
+use mti_schemas::transport::{Ipc, TransportError};
 use std::time::Duration;
 
 /// Something [`wait_any`] can wait on.
@@ -38,10 +38,8 @@ pub fn wait_any(subs: &[&dyn Waitable], timeout: Duration) -> Result<Vec<usize>,
     if !now.is_empty() || subs.is_empty() {
         return Ok(now);
     }
-    let err = |what: &'static str, e: &dyn std::fmt::Debug| ClientError::Receive {
-        service: "waitset".to_owned(),
-        what,
-        detail: format!("{e:?}"),
+    let err = |what: &'static str, e: &dyn std::fmt::Debug| {
+        ClientError::Transport(TransportError::iceoryx(what, "waitset", e))
     };
     let waitset = WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)

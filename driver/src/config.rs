@@ -94,6 +94,60 @@ impl DriverConfig {
     }
 }
 
+/// Command-line overrides of `[driver]`, shared by `mti-driver` and `mti up` (which forwards
+/// them to the driver it starts).
+#[derive(Debug, Clone, Default, PartialEq, clap::Args)]
+pub struct DriverOverrides {
+    /// Sample source (overrides driver.source).
+    #[arg(long, value_enum)]
+    pub source: Option<SourceKind>,
+    /// Output rate in Hz, 1–2000 (overrides driver.rate).
+    #[arg(long)]
+    pub rate: Option<f64>,
+    /// Simulator motion: static, drone or mixed (overrides driver.profile).
+    #[arg(long)]
+    pub profile: Option<Profile>,
+    /// Simulator seed (overrides driver.seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+}
+
+impl DriverOverrides {
+    /// Applies the overrides that were given.
+    pub fn apply(&self, config: &mut DriverConfig) {
+        if let Some(s) = self.source {
+            config.source = s;
+        }
+        if let Some(r) = self.rate {
+            config.rate = r;
+        }
+        if let Some(p) = self.profile {
+            config.profile = p;
+        }
+        if self.seed.is_some() {
+            config.seed = self.seed;
+        }
+    }
+
+    /// The same overrides as `mti-driver` arguments.
+    pub fn to_args(&self) -> Vec<String> {
+        let mut args = Vec::new();
+        if let Some(s) = self.source {
+            args.extend(["--source".to_owned(), format!("{s:?}").to_lowercase()]);
+        }
+        if let Some(r) = self.rate {
+            args.extend(["--rate".to_owned(), r.to_string()]);
+        }
+        if let Some(p) = self.profile {
+            args.extend(["--profile".to_owned(), format!("{p:?}").to_lowercase()]);
+        }
+        if let Some(s) = self.seed {
+            args.extend(["--seed".to_owned(), s.to_string()]);
+        }
+        args
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -2,9 +2,9 @@
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
-use mti_driver::config::{DriverConfig, SourceKind};
+use mti_driver::config::{DriverConfig, DriverOverrides, SourceKind};
 use mti_driver::publisher::RawPublisher;
-use mti_driver::sim::{Profile, SimConfig};
+use mti_driver::sim::SimConfig;
 use mti_driver::source::Source;
 use mti_driver::source::sim::SimSource;
 use mti_schemas::config::{ConfigFile, TransportConfig};
@@ -32,18 +32,8 @@ struct Cli {
     /// Less log output.
     #[arg(short, long, global = true, action = clap::ArgAction::Count)]
     quiet: u8,
-    /// Sample source (overrides driver.source).
-    #[arg(long, value_enum)]
-    source: Option<SourceKind>,
-    /// Output rate in Hz, 1–2000 (overrides driver.rate).
-    #[arg(long)]
-    rate: Option<f64>,
-    /// Simulator motion: static, drone or mixed (overrides driver.profile).
-    #[arg(long)]
-    profile: Option<Profile>,
-    /// Simulator seed (overrides driver.seed).
-    #[arg(long)]
-    seed: Option<u64>,
+    #[command(flatten)]
+    overrides: DriverOverrides,
     /// Stop after this many samples (default: run until Ctrl-C / SIGTERM).
     #[arg(long)]
     count: Option<u64>,
@@ -74,18 +64,7 @@ fn load(cli: &Cli) -> Result<(DriverConfig, TransportConfig)> {
     let mut driver: DriverConfig = file.section("driver")?;
     let transport: TransportConfig = file.section("transport")?;
     driver.validate(&file.origin())?;
-    if let Some(s) = cli.source {
-        driver.source = s;
-    }
-    if let Some(r) = cli.rate {
-        driver.rate = r;
-    }
-    if let Some(p) = cli.profile {
-        driver.profile = p;
-    }
-    if cli.seed.is_some() {
-        driver.seed = cli.seed;
-    }
+    cli.overrides.apply(&mut driver);
     driver.validate("command line")?;
     validate_device(&cli.device)?;
     Ok((driver, transport))

@@ -60,11 +60,7 @@ impl FilterService {
         buffer_size: usize,
     ) -> Result<Self, ServiceError> {
         let raw = open_topic::<RawImuSample>(node, device, Topic::Raw)?;
-        let iox = |what, e: &dyn std::fmt::Debug| TransportError::Iceoryx {
-            what,
-            service: raw.name.clone(),
-            detail: format!("{e:?}"),
-        };
+        let iox = |what, e: &dyn std::fmt::Debug| TransportError::iceoryx(what, &raw.name, e);
         let subscriber = raw
             .data
             .subscriber_builder()
@@ -107,11 +103,7 @@ impl SamplePath {
             let received = self
                 .subscriber
                 .receive()
-                .map_err(|e| TransportError::Iceoryx {
-                    what: "receive",
-                    service: self.raw.name.clone(),
-                    detail: format!("{e:?}"),
-                })?;
+                .map_err(|e| TransportError::iceoryx("receive", &self.raw.name, e))?;
             let Some(sample) = received else { break };
             let filtered = self.bank.process(&sample);
             drop(sample);

@@ -69,7 +69,8 @@ pub enum TransportError {
 }
 
 impl TransportError {
-    fn iox(what: &'static str, service: &str, e: impl Debug) -> Self {
+    /// An iceoryx2 failure of `what` on `service`, keeping iceoryx2's error text.
+    pub fn iceoryx(what: &'static str, service: &str, e: impl Debug) -> Self {
         TransportError::Iceoryx {
             what,
             service: service.to_owned(),
@@ -100,13 +101,14 @@ pub fn iceoryx_config(t: &TransportConfig) -> Result<Config, TransportError> {
 /// Creates a node in the given instance. Signal handling is left to the process (iceoryx2's
 /// own handler would fight the binaries' Ctrl-C handling).
 pub fn create_node(config: &Config, name: &str) -> Result<Node<Ipc>, TransportError> {
-    let node_name = NodeName::new(name).map_err(|e| TransportError::iox("node name", name, e))?;
+    let node_name =
+        NodeName::new(name).map_err(|e| TransportError::iceoryx("node name", name, e))?;
     NodeBuilder::new()
         .name(&node_name)
         .config(config)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Ipc>()
-        .map_err(|e| TransportError::iox("create node", name, e))
+        .map_err(|e| TransportError::iceoryx("create node", name, e))
 }
 
 /// The two services of one topic.
@@ -141,7 +143,7 @@ pub fn open_topic<T: Debug + ZeroCopySend + 'static>(
         .max_publishers(MAX_PUBLISHERS)
         .max_nodes(MAX_NODES)
         .open_or_create()
-        .map_err(|e| TransportError::iox("open publish-subscribe service", &name, e))?;
+        .map_err(|e| TransportError::iceoryx("open publish-subscribe service", &name, e))?;
     let event = node
         .service_builder(&service_name)
         .event()
@@ -152,7 +154,7 @@ pub fn open_topic<T: Debug + ZeroCopySend + 'static>(
         .notifier_dropped_event(EventId::new(EVENT_PUBLISHER_DOWN))
         .notifier_dead_event(EventId::new(EVENT_PUBLISHER_DEAD))
         .open_or_create()
-        .map_err(|e| TransportError::iox("open event service", &name, e))?;
+        .map_err(|e| TransportError::iceoryx("open event service", &name, e))?;
     Ok(TopicServices { name, data, event })
 }
 
@@ -194,13 +196,13 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> TopicPublisher<T> {
             .max_loaned_samples(2)
             .backpressure_strategy(strategy)
             .create()
-            .map_err(|e| TransportError::iox("create publisher", &services.name, e))?;
+            .map_err(|e| TransportError::iceoryx("create publisher", &services.name, e))?;
         let notifier = services
             .event
             .notifier_builder()
             .default_event_id(EventId::new(EVENT_SAMPLE))
             .create()
-            .map_err(|e| TransportError::iox("create notifier", &services.name, e))?;
+            .map_err(|e| TransportError::iceoryx("create notifier", &services.name, e))?;
         Ok(Self {
             publisher,
             notifier,
@@ -216,15 +218,15 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> TopicPublisher<T> {
         let slot = self
             .publisher
             .loan_uninit()
-            .map_err(|e| TransportError::iox("loan sample", &self.services.name, e))?;
+            .map_err(|e| TransportError::iceoryx("loan sample", &self.services.name, e))?;
         fill(&mut value);
         let slot = slot.write_payload(value);
         let delivered = slot
             .send()
-            .map_err(|e| TransportError::iox("send sample", &self.services.name, e))?;
+            .map_err(|e| TransportError::iceoryx("send sample", &self.services.name, e))?;
         self.notifier
             .notify()
-            .map_err(|e| TransportError::iox("notify", &self.services.name, e))?;
+            .map_err(|e| TransportError::iceoryx("notify", &self.services.name, e))?;
         Ok(delivered)
     }
 }

@@ -54,12 +54,12 @@ pub struct HzReport {
 /// Runs `mti hz`.
 pub fn run(common: &Common, args: HzArgs) -> Result<()> {
     match args.topic {
-        Topic::Raw => hz::<RawImuSample>(common, &args, |s| s.stamp_ns),
-        Topic::Filtered => hz::<FilteredImuSample>(common, &args, |s| s.stamp_ns),
+        Topic::Raw => hz::<RawImuSample>(common, &args),
+        Topic::Filtered => hz::<FilteredImuSample>(common, &args),
     }
 }
 
-fn hz<T: ImuSample>(common: &Common, args: &HzArgs, stamp: impl Fn(&T) -> u64) -> Result<()> {
+fn hz<T: ImuSample>(common: &Common, args: &HzArgs) -> Result<()> {
     let client = common.client()?;
     let mut sub = client.subscribe::<T>()?;
     let stop = stop_flag()?;
@@ -69,9 +69,9 @@ fn hz<T: ImuSample>(common: &Common, args: &HzArgs, stamp: impl Fn(&T) -> u64) -
         .map(|s| start + Duration::from_secs_f64(s.max(0.0)));
     let mut latency = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3)?;
     let mut gaps = 0u64;
-    // stamps of the first and last sample of the current session, and samples between
-    let mut span: Option<(u64, u64, u64)> = None;
-    let mut rate_parts = (0.0f64, 0u64); // (seconds, intervals) summed over sessions
+    // Sample intervals and their total length from the samples' own stamps, within sessions.
+    let mut prev_stamp: Option<u64> = None;
+    let (mut span_s, mut intervals) = (0.0f64, 0u64);
     let mut last_print = Instant::now();
     let mut window = 0u64;
     while !stop.load(Ordering::Relaxed) && until.is_none_or(|u| Instant::now() < u) {
@@ -87,17 +87,12 @@ fn hz<T: ImuSample>(common: &Common, args: &HzArgs, stamp: impl Fn(&T) -> u64) -
         if s.missed_before > 0 {
             gaps += 1;
         }
-        let t = stamp(&s);
-        span = match span {
-            Some((first, _, n)) if !s.new_session => Some((first, t, n + 1 + s.missed_before)),
-            prev => {
-                if let Some((first, last, n)) = prev {
-                    rate_parts.0 += (last.saturating_sub(first)) as f64 * 1e-9;
-                    rate_parts.1 += n;
-                }
-                Some((t, t, 0))
-            }
-        };
+        let t = s.stamp_ns();
+        if let Some(prev) = prev_stamp.filter(|_| !s.new_session) {
+            span_s += t.saturating_sub(prev) as f64 * 1e-9;
+            intervals += 1 + s.missed_before;
+        }
+        prev_stamp = Some(t);
         drop(s);
         window += 1;
         if !args.json && last_print.elapsed() >= Duration::from_secs(1) {
@@ -117,16 +112,12 @@ fn hz<T: ImuSample>(common: &Common, args: &HzArgs, stamp: impl Fn(&T) -> u64) -
             last_print = Instant::now();
         }
     }
-    if let Some((first, last, n)) = span {
-        rate_parts.0 += (last.saturating_sub(first)) as f64 * 1e-9;
-        rate_parts.1 += n;
-    }
     let st = sub.stats();
     let report = HzReport {
         topic: T::TOPIC.as_str(),
         received: st.received,
-        rate_hz: if rate_parts.0 > 0.0 {
-            rate_parts.1 as f64 / rate_parts.0
+        rate_hz: if span_s > 0.0 {
+            intervals as f64 / span_s
         } else {
             0.0
         },

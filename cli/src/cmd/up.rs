@@ -5,8 +5,7 @@ use crate::common::{Common, stop_flag};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use hdrhistogram::Histogram;
-use mti_driver::config::{DriverConfig, SourceKind};
-use mti_driver::sim::Profile;
+use mti_driver::config::{DriverConfig, DriverOverrides};
 use mti_filter::config::FilterConfig;
 use mti_schemas::Algorithm;
 use mti_schemas::config::{ClientConfig, TransportConfig};
@@ -22,18 +21,8 @@ use std::time::{Duration, Instant};
 /// Arguments of `mti up`.
 #[derive(Debug, Args)]
 pub struct UpArgs {
-    /// Sample source of the driver (overrides driver.source).
-    #[arg(long, value_enum)]
-    source: Option<SourceKind>,
-    /// Driver output rate, Hz (overrides driver.rate).
-    #[arg(long)]
-    rate: Option<f64>,
-    /// Simulator motion (overrides driver.profile).
-    #[arg(long)]
-    profile: Option<Profile>,
-    /// Simulator seed (overrides driver.seed).
-    #[arg(long)]
-    seed: Option<u64>,
+    #[command(flatten)]
+    driver: DriverOverrides,
     /// Filter algorithm (overrides filter.algorithm).
     #[arg(long)]
     algorithm: Option<Algorithm>,
@@ -163,9 +152,7 @@ pub fn run(common: &Common, args: UpArgs) -> Result<()> {
     filter.validate(&origin)?;
     client.validate(&origin)?;
     validate_device(&common.device)?;
-    if let Some(r) = args.rate {
-        driver.rate = r;
-    }
+    args.driver.apply(&mut driver);
     if let Some(a) = args.algorithm {
         filter.algorithm = a;
     }
@@ -182,16 +169,7 @@ pub fn run(common: &Common, args: UpArgs) -> Result<()> {
         shared.push("-q".to_owned());
     }
     let mut driver_args = shared.clone();
-    if let Some(s) = args.source {
-        driver_args.extend(["--source".to_owned(), format!("{s:?}").to_lowercase()]);
-    }
-    driver_args.extend(["--rate".to_owned(), driver.rate.to_string()]);
-    if let Some(p) = args.profile {
-        driver_args.extend(["--profile".to_owned(), format!("{p:?}").to_lowercase()]);
-    }
-    if let Some(s) = args.seed {
-        driver_args.extend(["--seed".to_owned(), s.to_string()]);
-    }
+    driver_args.extend(args.driver.to_args());
     let mut filter_args = shared;
     filter_args.extend(["--algorithm".to_owned(), filter.algorithm.name().to_owned()]);
 
