@@ -1,5 +1,6 @@
 //! `[driver]`: where samples come from and how fast.
 
+use crate::device::output::{Output, PrecisionName};
 use crate::sim::{NoiseConfig, Profile};
 use mti_schemas::config::{ConfigError, check_range};
 use serde::{Deserialize, Serialize};
@@ -34,6 +35,17 @@ pub struct DriverConfig {
     pub clock_drift_ppm: f64,
     /// Simulator error levels (`[driver.noise]`, `[driver.noise.gyr]`, `[driver.noise.acc]`).
     pub noise: NoiseConfig,
+    /// Serial source: the port path, or `auto` (default) for the first Xsens USB device.
+    pub port: String,
+    /// Serial source: line rate, Bd; tried first and set on the device if it answers at
+    /// another rate. Absent (default): probe the usual rates and keep the device's.
+    pub baud: Option<u32>,
+    /// Serial source: the outputs to request (default: all of `packet_counter`,
+    /// `sample_time_fine`, `acc`, `gyr`, `mag`, `temperature`, `status_word`).
+    pub outputs: Vec<Output>,
+    /// Serial source: float precision of the outputs: `float32` (default), `fp1220`,
+    /// `fp1632` or `float64`.
+    pub precision: PrecisionName,
 }
 
 impl Default for DriverConfig {
@@ -45,6 +57,10 @@ impl Default for DriverConfig {
             seed: None,
             clock_drift_ppm: 20.0,
             noise: NoiseConfig::default(),
+            port: "auto".to_owned(),
+            baud: None,
+            outputs: Output::ALL.to_vec(),
+            precision: PrecisionName::Float32,
         }
     }
 }
@@ -53,6 +69,34 @@ impl DriverConfig {
     /// Checks every value's range; `origin` names the file (or `command line`).
     pub fn validate(&self, origin: &str) -> Result<(), ConfigError> {
         check_range(origin, "driver.rate", self.rate, 1.0, 2000.0)?;
+        if let Some(b) = self.baud
+            && crate::xbus::BaudCode::from_bps(b).is_none()
+        {
+            return Err(ConfigError::Range {
+                origin: origin.to_owned(),
+                key: "driver.baud".to_owned(),
+                value: b.to_string(),
+                reason: "must be one of 9600, 19200, 38400, 57600, 115200, 230400, 460800, \
+                         921600, 2000000, 4000000"
+                    .to_owned(),
+            });
+        }
+        if self.outputs.is_empty() {
+            return Err(ConfigError::Range {
+                origin: origin.to_owned(),
+                key: "driver.outputs".to_owned(),
+                value: "[]".to_owned(),
+                reason: "must list at least one output".to_owned(),
+            });
+        }
+        if self.port.is_empty() {
+            return Err(ConfigError::Range {
+                origin: origin.to_owned(),
+                key: "driver.port".to_owned(),
+                value: "\"\"".to_owned(),
+                reason: "must be a serial port path or \"auto\"".to_owned(),
+            });
+        }
         check_range(
             origin,
             "driver.clock_drift_ppm",
@@ -110,6 +154,12 @@ pub struct DriverOverrides {
     /// Simulator seed (overrides driver.seed).
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Serial port path or `auto` (overrides driver.port).
+    #[arg(long)]
+    pub port: Option<String>,
+    /// Serial line rate in Bd (overrides driver.baud).
+    #[arg(long)]
+    pub baud: Option<u32>,
 }
 
 impl DriverOverrides {
@@ -127,6 +177,12 @@ impl DriverOverrides {
         if self.seed.is_some() {
             config.seed = self.seed;
         }
+        if let Some(p) = &self.port {
+            config.port = p.clone();
+        }
+        if self.baud.is_some() {
+            config.baud = self.baud;
+        }
     }
 
     /// The same overrides as `mti-driver` arguments.
@@ -143,6 +199,12 @@ impl DriverOverrides {
         }
         if let Some(s) = self.seed {
             args.extend(["--seed".to_owned(), s.to_string()]);
+        }
+        if let Some(p) = &self.port {
+            args.extend(["--port".to_owned(), p.clone()]);
+        }
+        if let Some(b) = self.baud {
+            args.extend(["--baud".to_owned(), b.to_string()]);
         }
         args
     }

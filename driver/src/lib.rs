@@ -2,6 +2,8 @@
 //! its noise model, the sample sources, and the raw publisher.
 
 pub mod config;
+pub mod device;
+pub mod emulator;
 pub mod publisher;
 pub mod sim;
 pub mod source;

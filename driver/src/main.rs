@@ -3,9 +3,11 @@
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use mti_driver::config::{DriverConfig, DriverOverrides, SourceKind};
+use mti_driver::device::SetupRequest;
 use mti_driver::publisher::RawPublisher;
 use mti_driver::sim::SimConfig;
 use mti_driver::source::Source;
+use mti_driver::source::serial::{SerialSettings, SerialSource};
 use mti_driver::source::sim::SimSource;
 use mti_schemas::config::{ConfigFile, TransportConfig};
 use mti_schemas::names::validate_device;
@@ -51,6 +53,65 @@ enum Command {
         /// The capture file, or `-` for standard input.
         input: String,
     },
+    /// List the serial ports; Xsens devices (USB vendor 0x2639) are marked.
+    ListPorts,
+    /// Emulate an MTi-10 on a pseudo-terminal whose slave LINK points to.
+    Emulate(EmulateArgs),
+}
+
+/// `mti-driver emulate` options.
+#[derive(Debug, clap::Args)]
+struct EmulateArgs {
+    /// The symlink to create for the slave tty (removed on exit).
+    #[arg(long)]
+    pty: PathBuf,
+    /// Output rate at power-up, Hz (the driver sets its own).
+    #[arg(long, default_value_t = 100)]
+    rate: u16,
+    /// Motion of the simulated samples: static, drone or mixed.
+    #[arg(long, default_value = "static")]
+    profile: mti_driver::sim::Profile,
+    /// Line rate at power-up, Bd.
+    #[arg(long, default_value_t = 115_200)]
+    baud: u32,
+    /// Seed of the samples and fault draws (default: random, logged).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Device clock error, ppm (its 10 kHz clock runs this much fast).
+    #[arg(long, default_value_t = 20.0)]
+    drift_ppm: f64,
+    /// Probability that an MTData2 frame gets one byte changed, 0–1.
+    #[arg(long, default_value_t = 0.0)]
+    corrupt_rate: f64,
+    /// Probability that an MTData2 frame is not sent, 0–1.
+    #[arg(long, default_value_t = 0.0)]
+    drop_rate: f64,
+    /// Deliver in bursts like a USB-serial converter with this latency timer, ms (0: off).
+    #[arg(long, default_value_t = 0.0)]
+    burst_ms: f64,
+    /// With --burst-ms: bytes of a full USB packet, sent at once (62 as an FTDI chip; 0:
+    /// timer only).
+    #[arg(long, default_value_t = 62)]
+    usb_packet: usize,
+    /// Unplug (close the pty, remove the link) this many seconds after the start.
+    #[arg(long)]
+    unplug_after: Option<f64>,
+    /// Stay unplugged this many seconds, then link a new pty at the same path.
+    #[arg(long, default_value_t = 3.0)]
+    unplug_for: f64,
+    /// Log every MTData2 frame produced (JSON lines: pc, stf, t_ns, corrupted, dropped,
+    /// unplugged).
+    #[arg(long)]
+    log_sent: Option<PathBuf>,
+    /// Ignore this many GoToConfig while measuring (exercises the driver's Reset fallback).
+    #[arg(long, default_value_t = 0)]
+    ignore_goto_config: u32,
+    /// PacketCounter at power-up.
+    #[arg(long, default_value_t = 0)]
+    counter_start: u16,
+    /// SampleTimeFine at power-up, ticks (default: from the seed).
+    #[arg(long)]
+    stf_start: Option<u32>,
 }
 
 fn main() -> std::process::ExitCode {
@@ -83,9 +144,89 @@ fn decode(input: &str) -> Result<()> {
     Ok(())
 }
 
+fn list_ports() -> Result<()> {
+    let ports = mti_driver::device::port::list()?;
+    if ports.is_empty() {
+        println!("no serial ports found");
+    }
+    for p in ports {
+        let usb = p
+            .usb
+            .map(|(v, d)| format!(" usb {v:04x}:{d:04x}"))
+            .unwrap_or_default();
+        let mark = p
+            .xsens_product()
+            .map(|n| format!("  <- Xsens {n}"))
+            .unwrap_or_default();
+        println!("{}{usb} {}{mark}", p.path, p.description);
+    }
+    Ok(())
+}
+
+fn install_stop() -> Result<Arc<AtomicBool>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let s = stop.clone();
+    ctrlc::set_handler(move || s.store(true, Ordering::Relaxed))
+        .context("installing the Ctrl-C / SIGTERM handler")?;
+    Ok(stop)
+}
+
+fn emulate(cli: &Cli, a: &EmulateArgs) -> Result<()> {
+    let file = ConfigFile::load(cli.config.as_deref())?;
+    let driver: DriverConfig = file.section("driver")?;
+    for (name, p) in [
+        ("--corrupt-rate", a.corrupt_rate),
+        ("--drop-rate", a.drop_rate),
+    ] {
+        if !(0.0..=1.0).contains(&p) {
+            bail!("{name} {p}: must be between 0 and 1");
+        }
+    }
+    if mti_driver::xbus::BaudCode::from_bps(a.baud).is_none() {
+        bail!("--baud {}: not a rate of the device", a.baud);
+    }
+    let seed = a.seed.unwrap_or_else(rand::random);
+    tracing::info!(seed, link = %a.pty.display(), "MTi-10 emulator");
+    let stop = install_stop()?;
+    let stats = mti_driver::emulator::run(
+        mti_driver::emulator::EmulatorConfig {
+            link: a.pty.clone(),
+            rate_hz: a.rate,
+            profile: a.profile,
+            baud: a.baud,
+            seed,
+            drift_ppm: a.drift_ppm,
+            noise: driver.noise,
+            corrupt_rate: a.corrupt_rate,
+            drop_rate: a.drop_rate,
+            burst_ms: a.burst_ms,
+            usb_packet: a.usb_packet,
+            unplug_after: a.unplug_after,
+            unplug_for: a.unplug_for,
+            log_sent: a.log_sent.clone(),
+            ignore_goto_config: a.ignore_goto_config,
+            counter_start: a.counter_start,
+            stf_start: a.stf_start,
+        },
+        &stop,
+    )?;
+    tracing::info!(
+        frames = stats.frames,
+        corrupted = stats.corrupted,
+        dropped = stats.dropped,
+        unplugged = stats.unplugged,
+        overflow_bytes = stats.overflow_bytes,
+        "emulator stopped"
+    );
+    Ok(())
+}
+
 fn run(cli: Cli) -> Result<()> {
-    if let Some(Command::Decode { input }) = &cli.command {
-        return decode(input);
+    match &cli.command {
+        Some(Command::Decode { input }) => return decode(input),
+        Some(Command::ListPorts) => return list_ports(),
+        Some(Command::Emulate(a)) => return emulate(&cli, a),
+        _ => {}
     }
     let (driver, transport) = load(&cli)?;
     if let Some(Command::ShowConfig) = cli.command {
@@ -95,12 +236,7 @@ fn run(cli: Cli) -> Result<()> {
         );
         return Ok(());
     }
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
-            .context("installing the Ctrl-C / SIGTERM handler")?;
-    }
+    let stop = install_stop()?;
     let mut source: Box<dyn Source> = match driver.source {
         SourceKind::Sim => {
             let seed = driver.seed.unwrap_or_else(rand::random);
@@ -115,7 +251,27 @@ fn run(cli: Cli) -> Result<()> {
                 driver.clock_drift_ppm,
             ))
         }
-        other => bail!("driver.source = {other:?} is not available in this version; use sim"),
+        SourceKind::Serial => {
+            let rate = driver.rate.round().clamp(1.0, 2000.0) as u16;
+            let outputs = mti_driver::device::output::build(
+                rate,
+                &driver.outputs,
+                driver.precision.precision(),
+            );
+            let settings = SerialSettings {
+                port: driver.port.clone(),
+                request: SetupRequest {
+                    baud: driver.baud,
+                    outputs,
+                },
+            };
+            let source = SerialSource::connect(settings)
+                .with_context(|| format!("setting up the device on {}", driver.port))?;
+            Box::new(source)
+        }
+        other => {
+            bail!("driver.source = {other:?} is not available in this version; use sim or serial")
+        }
     };
 
     let config = iceoryx_config(&transport)?;

@@ -2,6 +2,7 @@
 //! which the publisher sets) at the pace of its device.
 
 pub mod clock;
+pub mod serial;
 pub mod sim;
 
 use mti_schemas::RawImuSample;

@@ -1,0 +1,162 @@
+//! The line between the emulated device and the host, without I/O: a UART that sends at the
+//! baud rate (10 bits per byte), optionally followed by a USB-serial converter that delivers
+//! in bursts.
+//!
+//! The converter model is an FTDI-like chip: received bytes collect in its buffer; it sends
+//! a USB packet as soon as `packet` bytes are in it (0: never for size) and, on its latency
+//! timer, everything it holds. The timer runs free on the converter's own crystal
+//! (`period × (1 + drift)`, random phase), so its beat against the device's sample clock
+//! slides the way a real one does.
+
+use std::collections::VecDeque;
+
+/// USB-serial converter settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Burst {
+    /// Latency timer period, ns.
+    pub period_ns: f64,
+    /// Timer phase: the first tick, `CLOCK_MONOTONIC` ns.
+    pub phase_ns: u64,
+    /// Bytes that make a full USB packet and go at once (0: only the timer sends).
+    pub packet: usize,
+    /// The converter's clock error, relative (e.g. −35e-6).
+    pub drift: f64,
+}
+
+/// The UART plus optional converter.
+#[derive(Debug, Clone)]
+pub struct LinkModel {
+    byte_ns: f64,
+    uart_free_ns: u64,
+    queue: VecDeque<(u64, Vec<u8>)>,
+    burst: Option<Burst>,
+    tick: u64,
+    buffer: Vec<u8>,
+}
+
+impl LinkModel {
+    /// A line at `baud` (Bd), bursts as given.
+    pub fn new(baud: u32, burst: Option<Burst>) -> Self {
+        Self {
+            byte_ns: 10.0e9 / f64::from(baud.max(1)),
+            uart_free_ns: 0,
+            queue: VecDeque::new(),
+            burst,
+            tick: 0,
+            buffer: Vec::new(),
+        }
+    }
+
+    /// Changes the line rate (Bd) for bytes pushed from now on.
+    pub fn set_baud(&mut self, baud: u32) {
+        self.byte_ns = 10.0e9 / f64::from(baud.max(1));
+    }
+
+    /// Drops everything in flight (the cable was pulled).
+    pub fn clear(&mut self) {
+        self.queue.clear();
+        self.buffer.clear();
+    }
+
+    /// Queues `bytes` for sending from `at_ns` on (after what is already in the UART); returns
+    /// when the last byte leaves the UART, ns.
+    pub fn push(&mut self, at_ns: u64, bytes: Vec<u8>) -> u64 {
+        let start = at_ns.max(self.uart_free_ns);
+        let done = start + (bytes.len() as f64 * self.byte_ns) as u64;
+        self.uart_free_ns = done;
+        self.queue.push_back((done, bytes));
+        done
+    }
+
+    fn tick_ns(b: &Burst, tick: u64) -> u64 {
+        b.phase_ns + (tick as f64 * b.period_ns * (1.0 + b.drift)) as u64
+    }
+
+    /// The next instant (ns) at which [`take_due`](Self::take_due) may deliver something.
+    pub fn next_due(&self) -> Option<u64> {
+        let front = self.queue.front().map(|(t, _)| *t);
+        match &self.burst {
+            None => front,
+            Some(b) => {
+                let timer = (!self.buffer.is_empty() || front.is_some())
+                    .then(|| Self::tick_ns(b, self.tick));
+                match (front, timer) {
+                    (Some(f), Some(t)) => Some(f.min(t)),
+                    (f, t) => f.or(t),
+                }
+            }
+        }
+    }
+
+    /// The bytes the host receives at `now_ns`.
+    pub fn take_due(&mut self, now_ns: u64) -> Vec<u8> {
+        let mut out = Vec::new();
+        let Some(b) = self.burst else {
+            while let Some((t, _)) = self.queue.front()
+                && *t <= now_ns
+            {
+                if let Some((_, bytes)) = self.queue.pop_front() {
+                    out.extend_from_slice(&bytes);
+                }
+            }
+            return out;
+        };
+        // Replay converter events in time order up to now: arrivals and timer ticks.
+        loop {
+            let arrival = self.queue.front().map(|(t, _)| *t).filter(|t| *t <= now_ns);
+            let tick = Self::tick_ns(&b, self.tick);
+            match arrival {
+                Some(a) if a < tick || tick > now_ns => {
+                    if let Some((_, bytes)) = self.queue.pop_front() {
+                        self.buffer.extend_from_slice(&bytes);
+                    }
+                    if b.packet > 0 && self.buffer.len() >= b.packet {
+                        let n = self.buffer.len() / b.packet * b.packet;
+                        out.extend(self.buffer.drain(..n));
+                    }
+                }
+                _ if tick <= now_ns => {
+                    out.append(&mut self.buffer);
+                    self.tick += 1;
+                }
+                _ => break,
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn uart_paces_bytes_and_converter_bursts() {
+        let mut l = LinkModel::new(1_000_000, None); // 10 µs per byte
+        assert_eq!(l.push(1_000, vec![0; 10]), 101_000);
+        assert_eq!(l.push(50_000, vec![1; 10]), 201_000);
+        assert_eq!(l.next_due(), Some(101_000));
+        assert_eq!(l.take_due(150_000).len(), 10);
+        assert_eq!(l.take_due(201_000).len(), 10);
+
+        let burst = Burst {
+            period_ns: 16e6,
+            phase_ns: 5_000_000,
+            packet: 0,
+            drift: 0.0,
+        };
+        let mut l = LinkModel::new(1_000_000, Some(burst));
+        l.push(0, vec![0; 10]);
+        l.push(10_000_000, vec![1; 10]);
+        assert!(l.take_due(4_999_999).is_empty());
+        assert_eq!(l.take_due(5_000_000).len(), 10); // first tick at 5 ms
+        assert!(l.take_due(20_000_000).is_empty()); // second frame waits for 21 ms
+        assert_eq!(l.next_due(), Some(21_000_000));
+        assert_eq!(l.take_due(21_000_000), vec![1; 10]);
+
+        let mut l = LinkModel::new(1_000_000, Some(Burst { packet: 8, ..burst }));
+        l.push(0, vec![7; 10]);
+        assert_eq!(l.take_due(100_000).len(), 8); // a full packet goes at once
+        assert_eq!(l.take_due(5_000_000).len(), 2); // the rest on the timer
+    }
+}

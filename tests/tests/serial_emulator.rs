@@ -1,0 +1,403 @@
+//! The serial path end to end: `mti-driver emulate` on a pseudo-terminal, `mti-driver
+//! --source serial` on its slave, a client on `mti/imu0/raw`. Each test runs 8–12 s (the
+//! issue's 60 s soak is `SERIAL_SOAK_S=60 cargo test -p mti-tests --test serial_emulator`).
+
+use anyhow::{Context, Result};
+use mti_schemas::RawImuSample;
+use mti_tests::{Instance, Proc};
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// One frame the emulator produced (its `--log-sent` line).
+#[derive(Debug, Clone, Copy)]
+struct Sent {
+    pc: u16,
+    stf: u32,
+    t_ns: u64,
+    corrupted: bool,
+    dropped: bool,
+    unplugged: bool,
+}
+
+fn read_sent(path: &PathBuf) -> Result<Vec<Sent>> {
+    let text = std::fs::read_to_string(path).context("reading the sent log")?;
+    text.lines()
+        .map(|l| {
+            let v: serde_json::Value = serde_json::from_str(l)?;
+            let u = |k: &str| v[k].as_u64().unwrap_or(0);
+            let b = |k: &str| v[k].as_bool().unwrap_or(false);
+            Ok(Sent {
+                pc: u("pc") as u16,
+                stf: u("stf") as u32,
+                t_ns: u("t_ns"),
+                corrupted: b("corrupted"),
+                dropped: b("dropped"),
+                unplugged: b("unplugged"),
+            })
+        })
+        .collect()
+}
+
+struct Run {
+    samples: Vec<RawImuSample>,
+    sent: Vec<Sent>,
+    driver_log: String,
+    emulator_log: String,
+}
+
+/// Starts the emulator and the driver, collects raw samples for `secs`, stops both.
+fn run(emu: &[&str], driver: &[&str], secs: f64) -> Result<Run> {
+    let inst = Instance::new("")?;
+    let link = inst.dir().join("tty");
+    let sent = inst.dir().join("sent.jsonl");
+    let link_s = link.display().to_string();
+    let sent_s = sent.display().to_string();
+    let mut args = vec![
+        "emulate",
+        "--pty",
+        &link_s,
+        "--log-sent",
+        &sent_s,
+        "--seed",
+        "3",
+    ];
+    args.extend_from_slice(emu);
+    let mut emulator = inst.spawn("mti-driver", &args)?;
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while std::fs::symlink_metadata(&link).is_err() {
+        anyhow::ensure!(Instant::now() < deadline, "the emulator made no link");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let client = inst.client()?;
+    let mut sub = client.subscribe_raw()?;
+    let mut dargs = vec!["--source", "serial", "--port", &link_s];
+    dargs.extend_from_slice(driver);
+    let mut drv = inst.spawn("mti-driver", &dargs)?;
+    let mut samples = Vec::new();
+    let end = Instant::now() + Duration::from_secs_f64(secs);
+    while Instant::now() < end {
+        if let Some(s) = sub.recv_timeout(Duration::from_millis(100))? {
+            samples.push(*s);
+        }
+    }
+    stop(&mut drv)?;
+    stop(&mut emulator)?;
+    Ok(Run {
+        samples,
+        sent: read_sent(&sent)?,
+        driver_log: drv.log_text(),
+        emulator_log: emulator.log_text(),
+    })
+}
+
+fn stop(p: &mut Proc) -> Result<()> {
+    p.signal(libc::SIGTERM);
+    let code = p.wait_exit(Duration::from_secs(5))?;
+    anyhow::ensure!(code == Some(0), "exit {code:?}: {}", p.log_text());
+    Ok(())
+}
+
+/// The number after `key=` in the last line of `log` that has it.
+fn logged(log: &str, key: &str) -> Option<u64> {
+    let pat = format!("{key}=");
+    log.lines().rev().find_map(|l| {
+        let rest = &l[l.find(&pat)? + pat.len()..];
+        rest.split(|c: char| !c.is_ascii_digit())
+            .next()?
+            .parse()
+            .ok()
+    })
+}
+
+fn soak_s(default: f64) -> f64 {
+    std::env::var("SERIAL_SOAK_S")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(default)
+}
+
+fn percentile(mut v: Vec<f64>, p: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(((v.len() as f64 - 1.0) * p).round() as usize)
+        .copied()
+        .unwrap_or(f64::NAN)
+}
+
+/// No loss at `rate`, and the stamp errors against the true sample instants with `burst_ms`
+/// converter bursts: p99 under `limit_ns`.
+fn no_loss_and_stamps(rate: u32, burst_ms: u32, limit_ns: f64) -> Result<()> {
+    let rate_s = rate.to_string();
+    let burst_s = burst_ms.to_string();
+    let r = run(
+        &["--baud", "921600", "--burst-ms", &burst_s, "--rate", "100"],
+        &["--baud", "921600", "--rate", &rate_s],
+        soak_s(10.0),
+    )?;
+    let s = &r.samples;
+    anyhow::ensure!(
+        s.len() as f64 > 0.6 * soak_s(10.0) * f64::from(rate),
+        "only {} samples at {rate} Hz; driver log:\n{}",
+        s.len(),
+        r.driver_log
+    );
+    for w in s.windows(2) {
+        assert_eq!(w[1].seq, w[0].seq + 1, "seq gap at {rate} Hz");
+        assert_eq!(
+            w[1].packet_counter,
+            w[0].packet_counter + 1,
+            "lost frame at {rate} Hz"
+        );
+        assert_eq!(
+            w[1].sample_time_fine - w[0].sample_time_fine,
+            u64::from(10_000 / rate)
+        );
+        assert!(w[1].stamp_ns > w[0].stamp_ns);
+    }
+    assert_eq!(logged(&r.driver_log, "lost_frames"), Some(0));
+    // Every frame the emulator sent between the first and last sample arrived.
+    let by_stf: HashMap<u32, &Sent> = r.sent.iter().map(|x| (x.stf, x)).collect();
+    let first = s[0].sample_time_fine as u32;
+    let last = s[s.len() - 1].sample_time_fine as u32;
+    let sent_in: Vec<_> = r
+        .sent
+        .iter()
+        .skip_while(|x| x.stf != first)
+        .take_while(|x| x.stf != last)
+        .collect();
+    assert_eq!(
+        sent_in.len() + 1,
+        s.len(),
+        "frames sent vs samples received"
+    );
+    // Stamp error once the estimator settled (after 5 s).
+    let t0 = s[0].recv_ns;
+    let mut errs = Vec::new();
+    for x in s.iter().filter(|x| x.recv_ns > t0 + 5_000_000_000) {
+        let truth = by_stf
+            .get(&(x.sample_time_fine as u32))
+            .context("a sample the emulator did not send")?;
+        assert_eq!(truth.pc, x.packet_counter as u16);
+        errs.push((x.stamp_ns as f64 - truth.t_ns as f64).abs());
+    }
+    let p50 = percentile(errs.clone(), 0.5);
+    let p99 = percentile(errs.clone(), 0.99);
+    let max = percentile(errs, 1.0);
+    let delay: Vec<f64> = s
+        .iter()
+        .filter_map(|x| {
+            let t = by_stf.get(&(x.sample_time_fine as u32))?;
+            Some(x.recv_ns as f64 - t.t_ns as f64)
+        })
+        .collect();
+    eprintln!(
+        "{rate} Hz, {burst_ms} ms bursts: {} samples, |stamp − truth| p50 {:.1} µs p99 {:.1} µs max {:.1} µs; \
+         arrival delay p50 {:.0} µs max {:.0} µs",
+        s.len(),
+        p50 / 1e3,
+        p99 / 1e3,
+        max / 1e3,
+        percentile(delay.clone(), 0.5) / 1e3,
+        percentile(delay, 1.0) / 1e3
+    );
+    assert!(p99 < limit_ns, "p99 stamp error {p99} ns at {rate} Hz");
+    Ok(())
+}
+
+/// With a free-running 16 ms latency timer the smallest arrival delay a sample can see in a
+/// window is up to gcd(16 ms, sample period) (2 ms at 100 Hz, 0.5 ms at 400 Hz, 1 ms at
+/// 1000 Hz) and only sweeps down to 0 as the converter's and the device's crystals drift
+/// apart (55 ppm here: a full sweep takes 36 s at 100 Hz). A lower-envelope estimator sits
+/// that far above the truth until then, so the bound here is that beat plus 0.2 ms.
+fn beat_bound_ns(rate: u32) -> f64 {
+    let gcd = |mut a: u64, mut b: u64| {
+        while b != 0 {
+            (a, b) = (b, a % b);
+        }
+        a
+    };
+    gcd(16_000_000, 1_000_000_000 / u64::from(rate)) as f64 + 200_000.0
+}
+
+#[test]
+fn no_loss_and_bounded_stamps_at_100_hz_in_16_ms_bursts() -> Result<()> {
+    no_loss_and_stamps(100, 16, beat_bound_ns(100))
+}
+
+#[test]
+fn no_loss_and_bounded_stamps_at_400_hz_in_16_ms_bursts() -> Result<()> {
+    no_loss_and_stamps(400, 16, beat_bound_ns(400))
+}
+
+#[test]
+fn no_loss_and_bounded_stamps_at_1000_hz_in_16_ms_bursts() -> Result<()> {
+    no_loss_and_stamps(1000, 16, beat_bound_ns(1000))
+}
+
+/// Without a converter the error is the smallest pty + scheduler latency, a bias no
+/// estimator can see from the host: 70–100 µs p99 measured on 2 loaded cores, so the bound
+/// leaves margin against CI load.
+#[test]
+fn stamps_within_150_us_without_bursts() -> Result<()> {
+    no_loss_and_stamps(400, 0, 150_000.0)
+}
+
+#[test]
+fn corrupted_and_dropped_frames_are_counted_and_the_rest_published() -> Result<()> {
+    let r = run(
+        &[
+            "--baud",
+            "921600",
+            "--corrupt-rate",
+            "0.01",
+            "--drop-rate",
+            "0.005",
+        ],
+        &["--baud", "921600", "--rate", "400"],
+        8.0,
+    )?;
+    let s = &r.samples;
+    anyhow::ensure!(
+        s.len() > 1500,
+        "only {} samples:\n{}",
+        s.len(),
+        r.driver_log
+    );
+    let got: HashMap<u32, &RawImuSample> =
+        s.iter().map(|x| (x.sample_time_fine as u32, x)).collect();
+    let first = s[0].sample_time_fine as u32;
+    let last = s[s.len() - 1].sample_time_fine as u32;
+    let window: Vec<&Sent> = r
+        .sent
+        .iter()
+        .skip_while(|x| x.stf != first)
+        .take_while(|x| x.stf != last)
+        .collect();
+    let (mut untouched, mut bad) = (0, 0);
+    for x in &window {
+        if x.corrupted || x.dropped {
+            bad += 1;
+            assert!(!got.contains_key(&x.stf), "a corrupted frame was published");
+        } else {
+            untouched += 1;
+            assert!(got.contains_key(&x.stf), "untouched frame {x:?} missing");
+        }
+    }
+    assert!(bad > 10, "only {bad} faults injected");
+    for w in s.windows(2) {
+        assert_eq!(w[1].seq, w[0].seq + 1);
+    }
+    let lost = logged(&r.driver_log, "lost_frames").context("no lost_frames in the log")?;
+    let counter_gaps: u64 = s
+        .windows(2)
+        .map(|w| w[1].packet_counter - w[0].packet_counter - 1)
+        .sum();
+    assert_eq!(counter_gaps, bad, "PacketCounter gaps vs faults injected");
+    assert_eq!(lost, bad, "lost_frames vs faults injected");
+    let bad_sums = logged(&r.driver_log, "bad_checksums").unwrap_or(0)
+        + logged(&r.driver_log, "bad_headers").unwrap_or(0);
+    assert!(bad_sums > 0);
+    assert!(!r.driver_log.contains("panicked"));
+    eprintln!(
+        "corruption: {untouched} untouched frames all published, {bad} corrupted/dropped = \
+         {lost} lost_frames, {bad_sums} bad checksums+headers"
+    );
+    Ok(())
+}
+
+#[test]
+fn an_unplugged_device_is_reopened_and_the_gap_is_counted() -> Result<()> {
+    let r = run(
+        &[
+            "--baud",
+            "921600",
+            "--unplug-after",
+            "5",
+            "--unplug-for",
+            "3",
+        ],
+        &["--baud", "921600", "--rate", "200"],
+        11.0,
+    )?;
+    let s = &r.samples;
+    for w in s.windows(2) {
+        assert_eq!(
+            w[1].seq,
+            w[0].seq + 1,
+            "seq is contiguous across the outage"
+        );
+        assert_eq!(w[1].session, w[0].session, "no restart");
+    }
+    let gaps: Vec<_> = s
+        .windows(2)
+        .filter(|w| w[1].packet_counter > w[0].packet_counter + 1)
+        .collect();
+    assert_eq!(gaps.len(), 1, "one gap: {:?}", gaps.len());
+    let (before, after) = (gaps[0][0], gaps[0][1]);
+    let missing = after.packet_counter - before.packet_counter - 1;
+    let unplugged = r.sent.iter().filter(|x| x.unplugged).count() as u64;
+    assert!(
+        missing >= unplugged,
+        "{missing} missing < {unplugged} unplugged"
+    );
+    assert_eq!(logged(&r.driver_log, "lost_frames"), Some(missing));
+    // The device returned with the first frame produced after the unplugged ones.
+    let back = r
+        .sent
+        .iter()
+        .skip_while(|x| !x.unplugged)
+        .find(|x| !x.unplugged)
+        .context("the device never returned")?;
+    let reconnect_s = (after.recv_ns as f64 - back.t_ns as f64) / 1e9;
+    eprintln!(
+        "unplug: {unplugged} frames while unplugged, {missing} missing in PacketCounter, \
+         publishing again {reconnect_s:.3} s after the device returned"
+    );
+    assert!(reconnect_s < 2.0, "took {reconnect_s} s");
+    assert!(r.driver_log.contains("reconnected"));
+    assert!(r.emulator_log.contains("plugged in again"));
+    Ok(())
+}
+
+#[test]
+fn an_output_the_baud_rate_cannot_carry_stops_the_driver_with_the_reason() -> Result<()> {
+    let inst = Instance::new("")?;
+    let link = inst.dir().join("tty");
+    let link_s = link.display().to_string();
+    let _emulator = inst.spawn(
+        "mti-driver",
+        &["emulate", "--pty", &link_s, "--baud", "115200"],
+    )?;
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while std::fs::symlink_metadata(&link).is_err() {
+        anyhow::ensure!(Instant::now() < deadline, "the emulator made no link");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let mut drv = inst.spawn(
+        "mti-driver",
+        &[
+            "--source", "serial", "--port", &link_s, "--baud", "115200", "--rate", "1000",
+        ],
+    )?;
+    let code = drv.wait_exit(Duration::from_secs(15))?;
+    let log = drv.log_text();
+    assert_eq!(code, Some(1), "{log}");
+    assert!(log.contains("error 41 (DataOverflow)"), "{log}");
+    assert!(log.contains("raise the baud rate"), "{log}");
+    assert!(log.contains("115200 Bd"), "{log}");
+    Ok(())
+}
+
+#[test]
+fn the_driver_probes_the_baud_rate_and_resets_a_device_that_ignores_go_to_config() -> Result<()> {
+    let r = run(
+        &["--baud", "460800", "--ignore-goto-config", "10"],
+        &["--rate", "100"],
+        5.0,
+    )?;
+    assert!(r.samples.len() > 100, "{}", r.driver_log);
+    assert!(r.driver_log.contains("resetting it"), "{}", r.driver_log);
+    assert!(r.driver_log.contains("baud=460800"), "{}", r.driver_log);
+    assert!(r.emulator_log.contains("reset"));
+    Ok(())
+}
