@@ -2,6 +2,7 @@
 
 mod cmd;
 mod common;
+mod eval;
 
 use clap::{Parser, Subcommand};
 use common::Common;
@@ -24,6 +25,8 @@ enum Command {
     Echo(cmd::echo::EchoArgs),
     /// Measure a live topic's rate, gaps and latency.
     Hz(cmd::hz::HzArgs),
+    /// Score every filter against the simulator's truth (the paper's tables).
+    Eval(cmd::eval::EvalArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -33,6 +36,7 @@ fn main() -> std::process::ExitCode {
         Command::Up(a) => cmd::up::run(&cli.common, a),
         Command::Echo(a) => cmd::echo::run(&cli.common, a),
         Command::Hz(a) => cmd::hz::run(&cli.common, a),
+        Command::Eval(a) => cmd::eval::run(&cli.common, a),
     };
     mti_schemas::logging::exit_code("mti", result)
 }

@@ -142,7 +142,7 @@ pub struct TriadParams {
     /// Forgetting factor b of the Sage–Husa R̂ estimate, 0 ≤ b < 1. Default 0.999.
     pub b: f64,
     /// Lower threshold c0 of the three-segment factor (below it α = 1), dimensionless.
-    /// Default 1.2 (the paper's).
+    /// Default 1.5 (the paper's 1.2 smooths a static signal 4× less; see EVALUATION.md).
     pub c0: f64,
     /// Upper threshold c1 (above it α = α_min and R̂ is not updated), dimensionless, ≥ c0.
     /// Default 4.5 (the paper's).
@@ -151,10 +151,17 @@ pub struct TriadParams {
     pub alpha_min: f64,
     /// Lower clamp of R̂ as a multiple of R0, dimensionless. Default 0.01.
     pub r_min_factor: f64,
-    /// Upper clamp of R̂ as a multiple of R0, dimensionless. Default 100.
+    /// Upper clamp of R̂ as a multiple of R0, dimensionless. Default 2 (with 100, R̂ ratchets
+    /// up during manoeuvres and the filter lags; see EVALUATION.md).
     pub r_max_factor: f64,
     /// The robust statistic: `"triad"` (default) or `"axis"`.
     pub statistic: Statistic,
+    /// Memory of the robust statistic: the weight λ of the newest sample in a running mean of
+    /// the normalised squared innovation t² of the samples within c1, from which α is computed; dimensionless, 0 < λ ≤ 1. λ = 1 is the paper's per-sample t. Default
+    /// 0.15 (about a 7-sample memory): noise alone seldom lifts the mean above c0², a
+    /// sustained manoeuvre lifts it within a few samples (see EVALUATION.md). Outlier gating
+    /// of R̂ (t ≤ c1) stays per sample.
+    pub statistic_memory: f64,
     /// Adapt Q̂ from the residual K v (shakf, msharkf only). Default false.
     pub adapt_q: bool,
     /// Forgetting factor b_q of the Q̂ estimate (and of q̂), 0 ≤ b_q < 1. Default 0.999.
@@ -211,12 +218,13 @@ impl TriadParams {
             p0: None,
             x0: InitialState::First,
             b: 0.999,
-            c0: 1.2,
+            c0: 1.5,
             c1: 4.5,
             alpha_min: 1e-6,
             r_min_factor: 0.01,
-            r_max_factor: 100.0,
+            r_max_factor: 2.0,
             statistic: Statistic::Triad,
+            statistic_memory: 0.15,
             adapt_q: false,
             b_q: 0.999,
             q_max_factor: 1e4,
@@ -255,6 +263,7 @@ impl TriadParams {
         chk("c0", self.c0, 1e-3, 1e3)?;
         chk("c1", self.c1, self.c0, 1e3)?;
         chk("alpha_min", self.alpha_min, 1e-12, 1.0)?;
+        chk("statistic_memory", self.statistic_memory, 1e-6, 1.0)?;
         chk("r_min_factor", self.r_min_factor, 1e-12, 1.0)?;
         chk("r_max_factor", self.r_max_factor, 1.0, 1e12)?;
         chk("b_q", self.b_q, 0.0, B_MAX)?;

@@ -44,6 +44,8 @@ fn base(v: [f64; 8]) -> TriadParams {
         alpha_min: 1e-6,
         r_min_factor: v[6],
         r_max_factor: v[7],
+        // the script follows docs/msharkf.md: the per-sample statistic
+        statistic_memory: 1.0,
         ..TriadParams::mti10_gyr()
     }
 }
@@ -200,5 +202,7 @@ fn defaults_derive_from_the_noise_figures() {
     assert!((g.q_b - sigma * sigma * (1.0 - phi * phi)).abs() < 1e-22);
     let n_a = 80e-6 * 9.80665;
     assert!((a.r0 - n_a * n_a * 100.0).abs() < 1e-15);
-    assert!((a.r_min - 0.01 * a.r0).abs() < 1e-18 && (a.r_max - 100.0 * a.r0).abs() < 1e-12);
+    // the clamp chosen with `mti eval` (EVALUATION.md)
+    assert!((a.r_min - 0.01 * a.r0).abs() < 1e-18 && (a.r_max - 2.0 * a.r0).abs() < 1e-15);
+    assert_eq!((g.c0, g.statistic_memory), (1.5, 0.15));
 }

@@ -67,6 +67,8 @@ pub(crate) struct Core {
     p_bound: [f64; 2],
     /// Runaway bound on |a|, |b| per triad, u.
     x_bound: [f64; 2],
+    /// Running mean of t² per statistic (index 3·triad for `triad`, the axis for `axis`).
+    t2_mean: [f64; 6],
 }
 
 impl Core {
@@ -89,6 +91,7 @@ impl Core {
             period_s: 1.0 / rate_hz,
             p_bound,
             x_bound,
+            t2_mean: [1.0; 6],
         })
     }
 
@@ -113,6 +116,7 @@ impl Core {
     /// Re-initialises every axis from a first measurement and writes its output.
     pub fn init(&mut self, gyr: &[f64; 3], acc: &[f64; 3], out: &mut StepOutput) {
         out.flags = 0;
+        self.t2_mean = [1.0; 6];
         for (t, z) in [gyr, acc].into_iter().enumerate() {
             for (i, &zi) in z.iter().enumerate() {
                 let k = 3 * t + i;
@@ -193,13 +197,14 @@ impl Core {
                                 cc += c[i];
                             }
                         }
-                        let (a, w) = factor(vv, cc, p);
+                        let (a, w) = remembered_factor(&mut self.t2_mean[3 * t], vv, cc, p);
                         alpha[l.clone()].fill(a);
                         within_c1[l].fill(w);
                     }
                     Statistic::Axis => {
                         for i in l {
-                            (alpha[i], within_c1[i]) = factor(v[i] * v[i], c[i], p);
+                            (alpha[i], within_c1[i]) =
+                                remembered_factor(&mut self.t2_mean[i], v[i] * v[i], c[i], p);
                         }
                     }
                 }
@@ -359,6 +364,27 @@ fn factor(vv: f64, cc: f64, p: &TriadResolved) -> (f64, bool) {
     } else {
         (p.alpha_min, false)
     }
+}
+
+/// Steps 3–4 with memory: a sample's t² enters a running mean (weight λ =
+/// `statistic_memory` on the newest sample) and α comes from that mean, so a sustained
+/// excess of the innovations (a manoeuvre) lowers α within a few samples while single noisy
+/// samples seldom do. A sample beyond c1 (or with a non-finite t²) takes α_min on its own and
+/// stays out of the mean, so an isolated outlier leaves no trace; whether a sample is within
+/// c1 (the R̂ gate, the outlier flag) is decided per sample. λ = 1 is exactly [`factor`].
+#[inline]
+fn remembered_factor(mean: &mut f64, vv: f64, cc: f64, p: &TriadResolved) -> (f64, bool) {
+    let (alpha_now, within) = factor(vv, cc, p);
+    let t2 = vv / cc;
+    if !within || !t2.is_finite() || cc <= 0.0 {
+        return (alpha_now, within);
+    }
+    let lam = p.statistic_memory;
+    *mean = (1.0 - lam) * *mean + lam * t2;
+    if lam >= 1.0 {
+        return (alpha_now, within);
+    }
+    (factor(*mean * cc, cc, p).0, within)
 }
 
 /// Step 4, Yang's three-segment factor: 1 for t ≤ c0, (c0/t)·((c1 − t)/(c1 − c0))² up to c1,

@@ -44,6 +44,8 @@ pub struct TriadResolved {
     pub r_max: f64,
     /// The robust statistic.
     pub statistic: Statistic,
+    /// Weight λ of the newest sample in the running mean of t².
+    pub statistic_memory: f64,
     /// Whether Q̂ adapts (shakf, msharkf).
     pub adapt_q: bool,
     /// Forgetting factor of Q̂ (and q̂), dimensionless.
@@ -87,6 +89,7 @@ impl TriadResolved {
             r_min: p.r_min_factor * r0,
             r_max: p.r_max_factor * r0,
             statistic: p.statistic,
+            statistic_memory: p.statistic_memory,
             adapt_q: p.adapt_q,
             b_q: p.b_q,
             q_a_max: p.q_max_factor * q_a,

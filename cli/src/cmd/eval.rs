@@ -1,0 +1,197 @@
+//! `mti eval [--scenario static|dynamic|mixed|all] [--json]`: every algorithm scored against
+//! the simulator's truth.
+
+use crate::common::Common;
+use crate::eval::{self, Scenario, metrics, oracle};
+use anyhow::Result;
+use clap::Args;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use mti_driver::config::DriverConfig;
+use mti_filter::config::FilterConfig;
+use mti_schemas::Algorithm;
+use serde::Serialize;
+
+/// Arguments of `mti eval`.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Which scenario: static (1 h), dynamic (10 min), mixed (10 min) or all.
+    #[arg(long, default_value = "all")]
+    scenario: ScenarioArg,
+    /// One JSON object per scenario and algorithm.
+    #[arg(long)]
+    json: bool,
+    /// Simulator seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Length of every scenario, s (default: static 3600, the others 600).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Sample rate, Hz.
+    #[arg(long, default_value_t = 100.0)]
+    rate: f64,
+    /// Multiplies every noise level of `[driver.noise]` (white, bias instability, rate random
+    /// walk, turn-on bias) by this factor.
+    #[arg(long, default_value_t = 1.0)]
+    noise_scale: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum ScenarioArg {
+    Static,
+    Dynamic,
+    Mixed,
+    All,
+}
+
+/// Lag figures of one result.
+#[derive(Debug, Serialize)]
+struct RmsePair {
+    gyr: [f64; 3],
+    acc: [f64; 3],
+}
+
+/// One line of `--json`.
+#[derive(Debug, Serialize)]
+struct EvalLine {
+    scenario: &'static str,
+    algorithm: &'static str,
+    /// Per axis: gyr in rad/s, acc in m/s².
+    rmse: RmsePair,
+    lag_ms: metrics::Lag,
+    /// The oracle's hindsight q_a per sensor (oracle only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    oracle_q: Option<[f64; 2]>,
+}
+
+fn scaled(noise: &mti_driver::sim::NoiseConfig, k: f64) -> mti_driver::sim::NoiseConfig {
+    let mut n = *noise;
+    for t in [&mut n.gyr, &mut n.acc] {
+        t.noise_density *= k;
+        t.bias_instability *= k;
+        t.rate_random_walk *= k;
+        t.turn_on_bias *= k;
+    }
+    n.mag_noise_density *= k;
+    n
+}
+
+/// Runs `mti eval`.
+pub fn run(common: &Common, args: EvalArgs) -> Result<()> {
+    let file = common.file()?;
+    let driver: DriverConfig = file.section("driver")?;
+    let filter: FilterConfig = file.section("filter")?;
+    driver.validate(&file.origin())?;
+    filter.validate(&file.origin())?;
+    mti_schemas::config::check_range("command line", "--rate", args.rate, 1.0, 2000.0)?;
+    mti_schemas::config::check_range("command line", "--noise-scale", args.noise_scale, 0.0, 1e3)?;
+    let noise = scaled(&driver.noise, args.noise_scale);
+    let scenarios: Vec<Scenario> = match args.scenario {
+        ScenarioArg::Static => vec![Scenario::Static],
+        ScenarioArg::Dynamic => vec![Scenario::Dynamic],
+        ScenarioArg::Mixed => vec![Scenario::Mixed],
+        ScenarioArg::All => Scenario::ALL.to_vec(),
+    };
+    let algorithms = [
+        Algorithm::None,
+        Algorithm::Kf,
+        Algorithm::Shakf,
+        Algorithm::Arkf,
+        Algorithm::Msharkf,
+    ];
+    // steps: simulate (20) + 5 algorithms (5 each) + oracle (34 passes) per scenario
+    let per = 20 + 5 * algorithms.len() as u64 + 34;
+    let bar = ProgressBar::with_draw_target(
+        Some(per * scenarios.len() as u64),
+        ProgressDrawTarget::stderr(),
+    );
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} {msg:>10} [{bar:30}] {percent:>3}% {elapsed}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    let mut lines = Vec::new();
+    for sc in scenarios {
+        bar.set_message(sc.name());
+        let duration = args.duration.unwrap_or(sc.default_duration_s());
+        let start = bar.position();
+        let rec = eval::simulate(sc, args.rate, duration, args.seed, noise, |f| {
+            bar.set_position(start + (f * 20.0) as u64)
+        });
+        bar.set_position(start + 20);
+        let mut push = |name: &'static str, out: &[[f64; 6]], q: Option<[f64; 2]>| {
+            let r = metrics::rmse(out, &rec.truth);
+            lines.push(EvalLine {
+                scenario: sc.name(),
+                algorithm: name,
+                rmse: RmsePair {
+                    gyr: [r[0], r[1], r[2]],
+                    acc: [r[3], r[4], r[5]],
+                },
+                lag_ms: metrics::lag(out, &rec.truth, rec.rate_hz),
+                oracle_q: q,
+            });
+        };
+        for a in algorithms {
+            let mut c = filter.clone();
+            c.algorithm = a;
+            let out = eval::run_filter(&rec, &c);
+            push(eval::report_name(a), &out, None);
+            bar.inc(5);
+        }
+        let o = oracle::search(&rec, &filter, || bar.inc(1));
+        push("oracle", &o.output, Some([o.q_gyr, o.q_acc]));
+    }
+    bar.finish_and_clear();
+    if args.json {
+        for l in &lines {
+            println!("{}", serde_json::to_string(l)?);
+        }
+    } else {
+        print_tables(&lines);
+    }
+    Ok(())
+}
+
+fn print_tables(lines: &[EvalLine]) {
+    let mut scenario = "";
+    let mut raw = (1.0, 1.0);
+    for l in lines {
+        let g = metrics::mean3(&l.rmse.gyr);
+        let a = metrics::mean3(&l.rmse.acc);
+        if l.scenario != scenario {
+            scenario = l.scenario;
+            println!(
+                "\n{scenario}: RMSE against truth (mean of 3 axes), ratio raw / algorithm, lag"
+            );
+            println!(
+                "{:<9} {:>12} {:>12} {:>7} {:>12} {:>7} {:>9} {:>9} {:>10}",
+                "algorithm",
+                "gyr (°/s)",
+                "gyr (rad/s)",
+                "raw/x",
+                "acc (m/s²)",
+                "raw/x",
+                "lag gyr",
+                "lag acc",
+                "rise90 gyr"
+            );
+        }
+        if l.algorithm == "raw" {
+            raw = (g, a);
+        }
+        println!(
+            "{:<9} {:>12.4e} {:>12.4e} {:>7.1} {:>12.4e} {:>7.1} {:>6.0} ms {:>6.0} ms {:>10}",
+            l.algorithm,
+            g.to_degrees(),
+            g,
+            raw.0 / g,
+            a,
+            raw.1 / a,
+            l.lag_ms.gyr,
+            l.lag_ms.acc,
+            l.lag_ms
+                .rise_90_gyr
+                .map_or("-".to_owned(), |r| format!("{r:.0} ms")),
+        );
+    }
+}
