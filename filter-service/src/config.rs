@@ -14,10 +14,37 @@ use std::fmt;
 pub struct FilterConfig {
     /// The algorithm: `msharkf` (default), `shakf`, `arkf`, `kf` or `none`.
     pub algorithm: Algorithm,
-    /// `[filter.gyr]`: parameters of the three gyroscope axes (signal unit rad/s).
+    /// `[filter.gyr]`: parameters of the three gyroscope axes (signal unit rad/s). Keys not
+    /// given keep the gyroscope defaults.
+    #[serde(deserialize_with = "gyr_over_defaults")]
     pub gyr: TriadParams,
-    /// `[filter.acc]`: parameters of the three accelerometer axes (signal unit m/s²).
+    /// `[filter.acc]`: parameters of the three accelerometer axes (signal unit m/s²). Keys
+    /// not given keep the accelerometer defaults (not the gyroscope's).
+    #[serde(deserialize_with = "acc_over_defaults")]
     pub acc: TriadParams,
+}
+
+fn gyr_over_defaults<'de, D: serde::Deserializer<'de>>(d: D) -> Result<TriadParams, D::Error> {
+    over_defaults(d, TriadParams::mti10_gyr())
+}
+
+fn acc_over_defaults<'de, D: serde::Deserializer<'de>>(d: D) -> Result<TriadParams, D::Error> {
+    over_defaults(d, TriadParams::mti10_acc())
+}
+
+/// Reads a triad's table on top of `base`: the keys given replace base's values, unknown keys
+/// and wrong types are errors as usual.
+fn over_defaults<'de, D: serde::Deserializer<'de>>(
+    d: D,
+    base: TriadParams,
+) -> Result<TriadParams, D::Error> {
+    use serde::de::Error;
+    let given = toml::Table::deserialize(d)?;
+    let mut merged = toml::Table::try_from(base).map_err(D::Error::custom)?;
+    merged.extend(given);
+    toml::Value::Table(merged)
+        .try_into()
+        .map_err(D::Error::custom)
 }
 
 impl Default for FilterConfig {
@@ -151,8 +178,9 @@ pub struct TriadParams {
     pub alpha_min: f64,
     /// Lower clamp of R̂ as a multiple of R0, dimensionless. Default 0.01.
     pub r_min_factor: f64,
-    /// Upper clamp of R̂ as a multiple of R0, dimensionless. Default 2 (with 100, R̂ ratchets
-    /// up during manoeuvres and the filter lags; see EVALUATION.md).
+    /// Upper clamp of R̂ as a multiple of R0, dimensionless. Default 1: R0 from the noise
+    /// figure is the ceiling and R̂ adapts downwards only (with 100, R̂ ratchets up during
+    /// manoeuvres and vibration and the filter lags; see EVALUATION.md).
     pub r_max_factor: f64,
     /// The robust statistic: `"triad"` (default) or `"axis"`.
     pub statistic: Statistic,
@@ -222,7 +250,7 @@ impl TriadParams {
             c1: 4.5,
             alpha_min: 1e-6,
             r_min_factor: 0.01,
-            r_max_factor: 2.0,
+            r_max_factor: 1.0,
             statistic: Statistic::Triad,
             statistic_memory: 0.15,
             adapt_q: false,
@@ -296,6 +324,10 @@ mod tests {
         assert_eq!(c.gyr.c0, 1.5);
         assert_eq!(c.gyr.x0, InitialState::Value(0.0));
         assert_eq!(c.gyr.statistic, Statistic::Axis);
+        // keys not given keep the triad's own defaults
+        assert_eq!(c.acc.noise_density, TriadParams::mti10_acc().noise_density);
+        assert_eq!(c.acc.max_abs, TriadParams::mti10_acc().max_abs);
+        assert_eq!(c.gyr.noise_density, TriadParams::mti10_gyr().noise_density);
         assert_eq!(c.acc.x0, InitialState::First);
         assert_eq!(c.acc.r0, Some(1e-4));
         assert_eq!(c.acc.c1, 4.5);

@@ -203,6 +203,6 @@ fn defaults_derive_from_the_noise_figures() {
     let n_a = 80e-6 * 9.80665;
     assert!((a.r0 - n_a * n_a * 100.0).abs() < 1e-15);
     // the clamp chosen with `mti eval` (EVALUATION.md)
-    assert!((a.r_min - 0.01 * a.r0).abs() < 1e-18 && (a.r_max - 2.0 * a.r0).abs() < 1e-15);
+    assert!((a.r_min - 0.01 * a.r0).abs() < 1e-18 && (a.r_max - a.r0).abs() < 1e-15);
     assert_eq!((g.c0, g.statistic_memory), (1.5, 0.15));
 }
