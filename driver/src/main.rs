@@ -7,10 +7,13 @@ use mti_driver::device::SetupRequest;
 use mti_driver::publisher::RawPublisher;
 use mti_driver::sim::SimConfig;
 use mti_driver::source::Source;
+use mti_driver::source::replay::{ReplaySource, Speed};
 use mti_driver::source::serial::{SerialSettings, SerialSource};
 use mti_driver::source::sim::SimSource;
+use mti_schemas::RawImuSample;
 use mti_schemas::config::{ConfigFile, TransportConfig};
 use mti_schemas::names::validate_device;
+use mti_schemas::recording::{ImuCovariance, ImuTruth, Recorder};
 use mti_schemas::transport::{Delivery, create_node, iceoryx_config};
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -39,6 +42,19 @@ struct Cli {
     /// Stop after this many samples (default: run until Ctrl-C / SIGTERM).
     #[arg(long)]
     count: Option<u64>,
+    /// The recording to replay with `--source replay` (MCAP, its `raw` channel).
+    #[arg(long)]
+    replay: Option<PathBuf>,
+    /// Replay speed: a factor of the recorded spacing, or `max` (as fast as the consumers take
+    /// the samples; nothing is lost: the driver waits for them).
+    #[arg(long, default_value = "1")]
+    speed: Speed,
+    /// Replay the recording again and again, a new session each pass.
+    #[arg(long = "loop")]
+    looping: bool,
+    /// Record what is published (raw, imu, and the simulator's truth) to this MCAP file.
+    #[arg(long)]
+    record: Option<PathBuf>,
     #[command(subcommand)]
     command: Option<Command>,
 }
@@ -269,21 +285,55 @@ fn run(cli: Cli) -> Result<()> {
                 .with_context(|| format!("setting up the device on {}", driver.port))?;
             Box::new(source)
         }
-        other => {
-            bail!("driver.source = {other:?} is not available in this version; use sim or serial")
+        SourceKind::Replay => {
+            let Some(path) = cli.replay.as_deref() else {
+                bail!("--source replay needs --replay FILE.mcap");
+            };
+            let source = ReplaySource::open(path, None, cli.speed, cli.looping)?;
+            tracing::info!(file = %path.display(), samples = source.len(), speed = ?cli.speed, "replaying");
+            Box::new(source)
         }
     };
+    let lossless = driver.source == SourceKind::Replay && cli.speed == Speed::Max;
 
     let config = iceoryx_config(&transport)?;
     let node = create_node(&config, "mti-driver")?;
-    let mut publisher = RawPublisher::new(&node, &cli.device, Delivery::RealTime)
+    let delivery = if lossless {
+        Delivery::Lossless
+    } else {
+        Delivery::RealTime
+    };
+    let mut publisher = RawPublisher::new(&node, &cli.device, delivery)
         .with_context(|| format!("publishing mti/{}/raw", cli.device))?;
     tracing::info!(session = format!("{:016x}", publisher.session()), device = %cli.device, "publishing");
+    let mut recorder = match &cli.record {
+        Some(path) => Some(open_recorder(path, &cli.device, &driver)?),
+        None => None,
+    };
+    if lossless {
+        // Nothing may be lost: wait until someone listens.
+        while publisher.subscribers() == 0 {
+            if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                return Ok(());
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
 
     let mut last_report = Instant::now();
     let mut since_report = 0u64;
     while let Some(sample) = source.next_sample(&stop)? {
-        publisher.publish(sample.raw)?;
+        if sample.new_session {
+            publisher.new_session();
+            tracing::info!(
+                session = format!("{:016x}", publisher.session()),
+                "new pass, new session"
+            );
+        }
+        let published = publisher.publish(sample.raw)?;
+        if let Some(rec) = recorder.as_mut() {
+            record(rec, &published, sample.truth.as_ref())?;
+        }
         since_report += 1;
         if cli.count.is_some_and(|n| publisher.published() >= n) {
             break;
@@ -300,5 +350,44 @@ fn run(cli: Cli) -> Result<()> {
         }
     }
     tracing::info!(published = publisher.published(), "stopped");
+    if let Some(rec) = recorder {
+        let counts = rec.finish().context("finishing the recording")?;
+        tracing::info!(raw = counts.raw, truth = counts.truth, "recording written");
+    }
+    Ok(())
+}
+
+fn open_recorder(path: &std::path::Path, device: &str, driver: &DriverConfig) -> Result<Recorder> {
+    let cov = ImuCovariance::from_density(
+        driver.noise.gyr.noise_density,
+        driver.noise.acc.noise_density,
+        driver.rate,
+    );
+    let mut meta = std::collections::BTreeMap::new();
+    meta.insert(
+        "source".to_owned(),
+        format!("{:?}", driver.source).to_lowercase(),
+    );
+    meta.insert("rate_hz".to_owned(), driver.rate.to_string());
+    if driver.source == SourceKind::Sim {
+        meta.insert("product_code".to_owned(), "simulated MTi-10".to_owned());
+    }
+    meta.insert(
+        "config".to_owned(),
+        toml::to_string(driver).unwrap_or_default(),
+    );
+    Ok(Recorder::create(path, device, cov, &meta)?)
+}
+
+fn record(rec: &mut Recorder, s: &RawImuSample, truth: Option<&ImuTruth>) -> Result<()> {
+    rec.raw(s)?;
+    if let Some(t) = truth {
+        rec.truth(&ImuTruth {
+            seq: s.seq,
+            session: s.session,
+            stamp_ns: s.stamp_ns,
+            ..*t
+        })?;
+    }
     Ok(())
 }

@@ -34,18 +34,36 @@ impl RawPublisher {
         self.seq
     }
 
-    /// Publishes one sample: sets `seq`, `session` and `publish_ns`. Returns the number of
-    /// subscribers that received it.
-    pub fn publish(&mut self, sample: RawImuSample) -> Result<usize, TransportError> {
+    /// Publishes one sample: sets `seq`, `session` and `publish_ns`. Returns the sample as
+    /// published.
+    pub fn publish(&mut self, sample: RawImuSample) -> Result<RawImuSample, TransportError> {
         let seq = self.seq;
         let session = self.session;
-        let delivered = self.topic.publish(sample, |s| {
+        let mut published = sample;
+        self.topic.publish(sample, |s| {
             s.seq = seq;
             s.session = session;
             s.publish_ns = monotonic_ns();
+            published = *s;
         })?;
         self.seq += 1;
-        Ok(delivered)
+        Ok(published)
+    }
+
+    /// Starts a new session: a new random id, `seq` from 0.
+    pub fn new_session(&mut self) {
+        self.session = new_session_id();
+        self.seq = 0;
+    }
+
+    /// Subscribers connected now.
+    pub fn subscribers(&self) -> usize {
+        use iceoryx2::prelude::PortFactory;
+        self.topic
+            .services
+            .data
+            .dynamic_config()
+            .number_of_subscribers()
     }
 }
 

@@ -7,7 +7,7 @@ use mti_filter::service::FilterService;
 use mti_schemas::Algorithm;
 use mti_schemas::config::{ClientConfig, ConfigFile, TransportConfig};
 use mti_schemas::names::validate_device;
-use mti_schemas::transport::{create_node, iceoryx_config};
+use mti_schemas::transport::{Delivery, create_node, iceoryx_config};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -32,6 +32,27 @@ struct Cli {
     /// Less log output.
     #[arg(short, long, action = clap::ArgAction::Count)]
     quiet: u8,
+    /// Wait for slow consumers of `filtered` instead of dropping for them (for replays at
+    /// full speed; a stuck consumer then stalls the service).
+    #[arg(long)]
+    lossless: bool,
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Debug, clap::Subcommand)]
+enum Command {
+    /// Filter a recording's `raw` channel as fast as the machine allows and write `raw`,
+    /// `filtered` (and `truth` if present) to a new recording: the same code path as the
+    /// service, so the filtered values equal what the service publishes for that stream.
+    Offline {
+        /// The recording to read (MCAP).
+        #[arg(long)]
+        input: PathBuf,
+        /// The recording to write (MCAP).
+        #[arg(long)]
+        output: PathBuf,
+    },
 }
 
 fn main() -> std::process::ExitCode {
@@ -51,6 +72,9 @@ fn run(cli: Cli) -> Result<()> {
         filter.algorithm = a;
     }
     validate_device(&cli.device)?;
+    if let Some(Command::Offline { input, output }) = &cli.command {
+        return offline(input, output, &cli.device, filter);
+    }
 
     let stop = Arc::new(AtomicBool::new(false));
     {
@@ -61,7 +85,12 @@ fn run(cli: Cli) -> Result<()> {
     let config = iceoryx_config(&transport)?;
     let node = create_node(&config, "mti-filter")?;
     let algorithm = filter.algorithm;
-    let mut service = FilterService::new(&node, &cli.device, filter, client.buffer_size)
+    let delivery = if cli.lossless {
+        Delivery::Lossless
+    } else {
+        Delivery::RealTime
+    };
+    let mut service = FilterService::new(&node, &cli.device, filter, client.buffer_size, delivery)
         .with_context(|| format!("starting the filter service for device {}", cli.device))?;
     tracing::info!(%algorithm, device = %cli.device, "filtering");
     let stats = service.run(&stop)?;
@@ -72,4 +101,55 @@ fn run(cli: Cli) -> Result<()> {
         "stopped"
     );
     Ok(())
+}
+
+/// `mti-filter offline`: the bank over a recording's raw stream, written next to it.
+fn offline(
+    input: &std::path::Path,
+    output: &std::path::Path,
+    device: &str,
+    config: FilterConfig,
+) -> Result<()> {
+    use mti_filter::bank::FilterBank;
+    use mti_schemas::recording::{ImuCovariance, Recorder, read};
+    let rec = read(input, None).with_context(|| format!("reading {}", input.display()))?;
+    anyhow::ensure!(!rec.raw.is_empty(), "{}: no raw samples", input.display());
+    let device = rec.device.clone().unwrap_or_else(|| device.to_owned());
+    let rate = rate_of(&rec.raw);
+    let cov = ImuCovariance::from_density(config.gyr.noise_density, config.acc.noise_density, rate);
+    let mut meta = std::collections::BTreeMap::new();
+    meta.insert("filtered_from".to_owned(), input.display().to_string());
+    meta.insert("algorithm".to_owned(), config.algorithm.name().to_owned());
+    let mut out = Recorder::create(output, &device, cov, &meta)?;
+    let bar = indicatif::ProgressBar::new(rec.raw.len() as u64);
+    let mut bank = FilterBank::new(config);
+    let mut truth = rec.truth.iter().peekable();
+    for (k, raw) in rec.raw.iter().enumerate() {
+        out.raw(raw)?;
+        out.filtered(&bank.process(raw))?;
+        while let Some(t) = truth.next_if(|t| (t.session, t.seq) == (raw.session, raw.seq)) {
+            out.truth(t)?;
+        }
+        if k % 4096 == 0 {
+            bar.set_position(k as u64);
+        }
+    }
+    bar.finish_and_clear();
+    let counts = out.finish()?;
+    tracing::info!(raw = counts.raw, filtered = counts.filtered, truth = counts.truth, output = %output.display(), "filtered offline");
+    Ok(())
+}
+
+/// The stream rate from the device clock (SampleTimeFine, 10 kHz), Hz; 100 if unknown.
+fn rate_of(raw: &[mti_schemas::RawImuSample]) -> f64 {
+    let (Some(a), Some(b)) = (raw.first(), raw.last()) else {
+        return 100.0;
+    };
+    let ticks = b.sample_time_fine.saturating_sub(a.sample_time_fine) as f64;
+    let n = (raw.len() - 1) as f64;
+    if ticks > 0.0 && n > 0.0 {
+        n * 1e4 / ticks
+    } else {
+        100.0
+    }
 }

@@ -53,11 +53,14 @@ struct SamplePath {
 
 impl FilterService {
     /// Opens `raw` (creating it if the driver is not up yet) and `filtered` of `device`.
+    /// `Delivery::Lossless` makes the service wait for slow consumers of `filtered` (replay
+    /// at full speed); real time drops for them instead.
     pub fn new(
         node: &Node<Ipc>,
         device: &str,
         config: FilterConfig,
         buffer_size: usize,
+        delivery: Delivery,
     ) -> Result<Self, ServiceError> {
         let raw = open_topic::<RawImuSample>(node, device, Topic::Raw)?;
         let iox = |what, e: &dyn std::fmt::Debug| TransportError::iceoryx(what, &raw.name, e);
@@ -72,7 +75,7 @@ impl FilterService {
             .listener_builder()
             .create()
             .map_err(|e| iox("create listener", &e))?;
-        let publisher = TopicPublisher::create(node, device, Topic::Filtered, Delivery::RealTime)?;
+        let publisher = TopicPublisher::create(node, device, Topic::Filtered, delivery)?;
         Ok(Self {
             listener,
             path: SamplePath {

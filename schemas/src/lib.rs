@@ -7,6 +7,7 @@ pub mod config;
 pub mod flags;
 pub mod logging;
 pub mod names;
+pub mod recording;
 pub mod sample;
 pub mod time;
 pub mod transport;

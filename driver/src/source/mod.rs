@@ -2,6 +2,7 @@
 //! which the publisher sets) at the pace of its device.
 
 pub mod clock;
+pub mod replay;
 pub mod serial;
 pub mod sim;
 
@@ -13,8 +14,10 @@ use std::sync::atomic::AtomicBool;
 pub struct SourceSample {
     /// The sample, ready but for `seq`, `session` and `publish_ns`.
     pub raw: RawImuSample,
-    /// The noiseless truth (simulator only).
-    pub truth: Option<crate::sim::Truth>,
+    /// The noiseless truth (simulator only); `seq` and `session` are set by the publisher.
+    pub truth: Option<mti_schemas::recording::ImuTruth>,
+    /// This sample starts a new session (a replay that loops).
+    pub new_session: bool,
 }
 
 /// Something that yields samples at its device's pace.

@@ -408,7 +408,11 @@ impl SerialSource {
             );
         }
         self.stats.samples += 1;
-        self.pending.push_back(SourceSample { raw, truth: None });
+        self.pending.push_back(SourceSample {
+            raw,
+            truth: None,
+            new_session: false,
+        });
     }
 }
 

@@ -1,0 +1,152 @@
+//! Replay of a recording's `raw` channel: the original spacing scaled by a speed factor, or as
+//! fast as the consumers take it. Device times and stamps come from the file; the publisher
+//! numbers the samples and sets `publish_ns` anew, one session per pass.
+
+use super::sim::sleep_until;
+use super::{Source, SourceSample};
+use anyhow::{Context, Result, bail};
+use mti_schemas::RawImuSample;
+use mti_schemas::time::monotonic_ns;
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+
+/// How fast to replay.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Speed {
+    /// The recorded spacing divided by this factor (1 = as recorded).
+    Factor(f64),
+    /// No pacing: as fast as the consumers take the samples (the publisher waits for them).
+    Max,
+}
+
+impl std::str::FromStr for Speed {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        if s == "max" {
+            return Ok(Speed::Max);
+        }
+        match s.parse::<f64>() {
+            Ok(x) if x.is_finite() && x > 0.0 && x <= 1e6 => Ok(Speed::Factor(x)),
+            _ => Err(format!(
+                "speed `{s}`: expected a factor in (0, 1e6] or `max`"
+            )),
+        }
+    }
+}
+
+/// Replays the raw samples of a recording.
+pub struct ReplaySource {
+    samples: Vec<RawImuSample>,
+    speed: Speed,
+    looping: bool,
+    index: usize,
+    pass_start_ns: u64,
+    passes: u64,
+}
+
+impl ReplaySource {
+    /// Loads the `raw` channel of `device` (or of the first device) from `path`.
+    pub fn open(path: &Path, device: Option<&str>, speed: Speed, looping: bool) -> Result<Self> {
+        let rec = mti_schemas::recording::read(path, device)
+            .with_context(|| format!("reading the recording {}", path.display()))?;
+        if rec.raw.is_empty() {
+            bail!("{}: no raw samples to replay", path.display());
+        }
+        Ok(Self::new(rec.raw, speed, looping))
+    }
+
+    /// Replays `samples`.
+    pub fn new(samples: Vec<RawImuSample>, speed: Speed, looping: bool) -> Self {
+        Self {
+            samples,
+            speed,
+            looping,
+            index: 0,
+            pass_start_ns: 0,
+            passes: 0,
+        }
+    }
+
+    /// Samples per pass.
+    pub fn len(&self) -> usize {
+        self.samples.len()
+    }
+
+    /// True when the recording holds no sample.
+    pub fn is_empty(&self) -> bool {
+        self.samples.is_empty()
+    }
+}
+
+impl Source for ReplaySource {
+    fn next_sample(&mut self, stop: &AtomicBool) -> Result<Option<SourceSample>> {
+        if self.index >= self.samples.len() {
+            if !self.looping || self.samples.is_empty() {
+                return Ok(None);
+            }
+            self.index = 0;
+        }
+        let new_session = self.index == 0 && self.passes > 0;
+        if self.index == 0 {
+            self.pass_start_ns = monotonic_ns();
+            self.passes += 1;
+        }
+        let s = self.samples[self.index];
+        if let Speed::Factor(x) = self.speed {
+            let first = self.samples[0].stamp_ns;
+            let offset = (s.stamp_ns.saturating_sub(first) as f64 / x) as u64;
+            if !sleep_until(self.pass_start_ns + offset, stop) {
+                return Ok(None);
+            }
+        } else if stop.load(std::sync::atomic::Ordering::Relaxed) {
+            return Ok(None);
+        }
+        self.index += 1;
+        Ok(Some(SourceSample {
+            raw: RawImuSample {
+                recv_ns: monotonic_ns(),
+                ..s
+            },
+            truth: None,
+            new_session,
+        }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn speeds_parse_and_passes_loop_with_a_new_session() {
+        assert_eq!("max".parse::<Speed>(), Ok(Speed::Max));
+        assert_eq!("2.5".parse::<Speed>(), Ok(Speed::Factor(2.5)));
+        for bad in ["0", "-1", "fast", "nan", "inf"] {
+            assert!(bad.parse::<Speed>().is_err(), "{bad}");
+        }
+        let samples: Vec<_> = (0..3u64)
+            .map(|k| RawImuSample {
+                seq: k,
+                stamp_ns: k * 1000,
+                ..Default::default()
+            })
+            .collect();
+        let stop = AtomicBool::new(false);
+        let mut r = ReplaySource::new(samples, Speed::Max, true);
+        let got: Vec<_> = (0..7)
+            .map(|_| r.next_sample(&stop).unwrap().unwrap())
+            .collect();
+        assert_eq!(
+            got.iter().map(|s| s.raw.seq).collect::<Vec<_>>(),
+            [0, 1, 2, 0, 1, 2, 0]
+        );
+        assert_eq!(
+            got.iter().map(|s| s.new_session).collect::<Vec<_>>(),
+            [false, false, false, true, false, false, true]
+        );
+        let mut once = ReplaySource::new(vec![RawImuSample::default()], Speed::Max, false);
+        assert!(once.next_sample(&stop).unwrap().is_some());
+        assert!(once.next_sample(&stop).unwrap().is_none());
+    }
+}

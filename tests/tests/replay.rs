@@ -1,0 +1,163 @@
+//! Record and replay through the real processes: `mti-driver --record`, `mti-filter offline`,
+//! `mti-driver --source replay` into `mti-filter` and a client.
+
+use anyhow::{Context, Result};
+use mti_schemas::recording::read;
+use mti_tests::{Instance, bin};
+use std::path::Path;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+/// Records `count` simulated samples at `rate` Hz with `mti-driver --record`.
+fn make_recording(inst: &Instance, path: &Path, rate: u32, count: u32) -> Result<()> {
+    let out = Command::new(bin("mti-driver"))
+        .arg("--config")
+        .arg(&inst.config_path)
+        .args([
+            "--rate",
+            &rate.to_string(),
+            "--count",
+            &count.to_string(),
+            "--seed",
+            "5",
+            "--profile",
+            "drone",
+        ])
+        .arg("--record")
+        .arg(path)
+        .output()?;
+    anyhow::ensure!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    Ok(())
+}
+
+#[test]
+fn a_recording_holds_raw_and_truth_and_offline_keeps_truth() -> Result<()> {
+    let inst = Instance::new("")?;
+    let rec = inst.dir().join("sim.mcap");
+    make_recording(&inst, &rec, 1000, 1500)?;
+    let r = read(&rec, None)?;
+    assert_eq!(r.raw.len(), 1500);
+    assert_eq!(r.truth.len(), 1500);
+    assert!(r.raw.windows(2).all(|w| w[1].seq == w[0].seq + 1));
+    assert!(
+        r.raw
+            .iter()
+            .zip(&r.truth)
+            .all(|(a, t)| a.seq == t.seq && a.session == t.session)
+    );
+    let out = inst.dir().join("filtered.mcap");
+    let st = Command::new(bin("mti-filter"))
+        .args(["offline", "--input"])
+        .arg(&rec)
+        .arg("--output")
+        .arg(&out)
+        .status()?;
+    assert!(st.success());
+    let f = read(&out, None)?;
+    assert_eq!(
+        (f.raw.len(), f.filtered.len(), f.truth.len()),
+        (1500, 1500, 1500)
+    );
+    assert_eq!(f.raw, r.raw);
+    assert!(f.filtered.iter().zip(&r.raw).all(|(x, y)| x.seq == y.seq));
+    Ok(())
+}
+
+#[test]
+fn a_replay_at_full_speed_delivers_every_sample_equal_to_offline() -> Result<()> {
+    let inst = Instance::new("")?;
+    let rec = inst.dir().join("sim.mcap");
+    make_recording(&inst, &rec, 2000, 6000)?;
+    let off = inst.dir().join("offline.mcap");
+    let st = Command::new(bin("mti-filter"))
+        .args(["offline", "--input"])
+        .arg(&rec)
+        .arg("--output")
+        .arg(&off)
+        .status()?;
+    assert!(st.success());
+    let expected = read(&off, None)?.filtered;
+
+    let client = inst.client()?;
+    let mut sub = client.subscribe_filtered()?;
+    let _filter = inst.spawn("mti-filter", &["--lossless"])?;
+    std::thread::sleep(Duration::from_millis(300)); // the filter subscribes to raw
+    let rec_s = rec.display().to_string();
+    let mut driver = inst.spawn(
+        "mti-driver",
+        &["--source", "replay", "--replay", &rec_s, "--speed", "max"],
+    )?;
+    let mut got = Vec::with_capacity(expected.len());
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while got.len() < expected.len() {
+        anyhow::ensure!(
+            Instant::now() < deadline,
+            "received {} of {}",
+            got.len(),
+            expected.len()
+        );
+        if let Some(s) = sub.recv_timeout(Duration::from_millis(500))? {
+            got.push(*s);
+        }
+    }
+    assert_eq!(driver.wait_exit(Duration::from_secs(10))?, Some(0));
+    assert_eq!(sub.stats().missed, 0);
+    for (k, (g, e)) in got.iter().zip(&expected).enumerate() {
+        assert_eq!(g.seq, k as u64);
+        assert_eq!((g.gyr, g.acc), (e.gyr, e.acc), "sample {k}");
+        assert_eq!(
+            (g.alpha, g.r_hat, g.flags, g.algorithm),
+            (e.alpha, e.r_hat, e.flags, e.algorithm),
+            "sample {k}"
+        );
+        assert_eq!(g.stamp_ns, e.stamp_ns, "stamps come from the file");
+    }
+    Ok(())
+}
+
+#[test]
+fn cut_and_corrupted_recordings_are_refused_with_the_file_named() -> Result<()> {
+    let inst = Instance::new("")?;
+    let rec = inst.dir().join("sim.mcap");
+    make_recording(&inst, &rec, 1000, 500)?;
+    let bytes = std::fs::read(&rec)?;
+    let cut = inst.dir().join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3])?;
+    let mut flipped = bytes.clone();
+    for i in (64..flipped.len()).step_by(97) {
+        flipped[i] ^= 0x5a;
+    }
+    let bad = inst.dir().join("flipped.mcap");
+    std::fs::write(&bad, &flipped)?;
+    for file in [&cut, &bad] {
+        let name = file
+            .file_name()
+            .context("name")?
+            .to_string_lossy()
+            .into_owned();
+        let out = Command::new(bin("mti-driver"))
+            .arg("--config")
+            .arg(&inst.config_path)
+            .args(["--source", "replay", "--speed", "max", "--replay"])
+            .arg(file)
+            .output()?;
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "replay accepted {name}");
+        assert!(err.contains(&name), "no file name in: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+        let out = Command::new(bin("mti-filter"))
+            .args(["offline", "--output"])
+            .arg(inst.dir().join("o.mcap"))
+            .arg("--input")
+            .arg(file)
+            .output()?;
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "offline accepted {name}");
+        assert!(err.contains(&name) && !err.contains("panicked"), "{err}");
+    }
+    Ok(())
+}
