@@ -27,6 +27,8 @@ enum Command {
     Hz(cmd::hz::HzArgs),
     /// Score every filter against the simulator's truth (the paper's tables).
     Eval(cmd::eval::EvalArgs),
+    /// Record the live topics (and imu) into an MCAP file.
+    Record(cmd::record::RecordArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -37,6 +39,7 @@ fn main() -> std::process::ExitCode {
         Command::Echo(a) => cmd::echo::run(&cli.common, a),
         Command::Hz(a) => cmd::hz::run(&cli.common, a),
         Command::Eval(a) => cmd::eval::run(&cli.common, a),
+        Command::Record(a) => cmd::record::run(&cli.common, a),
     };
     mti_schemas::logging::exit_code("mti", result)
 }

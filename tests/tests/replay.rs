@@ -161,3 +161,75 @@ fn cut_and_corrupted_recordings_are_refused_with_the_file_named() -> Result<()> 
     }
     Ok(())
 }
+
+#[test]
+fn the_pypi_mcap_readers_validate_the_crcs_and_decode_the_cdr_channel() -> Result<()> {
+    let inst = Instance::new("")?;
+    let rec = inst.dir().join("sim.mcap");
+    make_recording(&inst, &rec, 1000, 800)?;
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/check_mcap.py");
+    let out = Command::new("python3")
+        .arg(&script)
+        .arg(&rec)
+        .args(["--expect-raw", "800"])
+        .output()?;
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}\n(needs: python3 -m pip install mcap mcap-ros2-support)",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap_or("{}"))?;
+    assert_eq!(v["counts"]["/mti/imu0/raw"], 800);
+    assert_eq!(v["counts"]["/mti/imu0/imu"], 800);
+    assert_eq!(v["counts"]["/mti/imu0/truth"], 800);
+    assert_eq!(v["imu_mismatches"], 0);
+    Ok(())
+}
+
+#[test]
+fn mti_record_holds_every_sample_published_in_its_window() -> Result<()> {
+    let inst = Instance::new("")?;
+    let _driver = inst.spawn("mti-driver", &["--rate", "400", "--seed", "9"])?;
+    let _filter = inst.spawn("mti-filter", &[])?;
+    std::thread::sleep(Duration::from_millis(500));
+    let out = inst.dir().join("rec.mcap");
+    let st = Command::new(bin("mti"))
+        .arg("--config")
+        .arg(&inst.config_path)
+        .args(["record", "--duration", "4", "-o"])
+        .arg(&out)
+        .output()?;
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let r = read(&out, None)?;
+    let n = r.raw.len() as u64;
+    assert!(n > 1200, "4 s at 400 Hz gave {n} raw samples");
+    let (first, last) = (r.raw[0].seq, r.raw[r.raw.len() - 1].seq);
+    assert_eq!(
+        last - first + 1,
+        n,
+        "every seq between the first and the last recorded"
+    );
+    assert!(
+        r.filtered.len() as u64 + 10 > n,
+        "filtered {} of raw {n}",
+        r.filtered.len()
+    );
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/check_mcap.py");
+    let py = Command::new("python3")
+        .arg(&script)
+        .arg(&out)
+        .args(["--expect-raw", &n.to_string()])
+        .output()?;
+    assert!(
+        py.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&py.stdout),
+        String::from_utf8_lossy(&py.stderr)
+    );
+    Ok(())
+}

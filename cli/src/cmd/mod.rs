@@ -3,4 +3,5 @@
 pub mod echo;
 pub mod eval;
 pub mod hz;
+pub mod record;
 pub mod up;

@@ -1,0 +1,96 @@
+//! `mti record -o FILE.mcap [--duration S] [--topics raw,filtered]`: records the live topics
+//! (and `imu`, derived from `raw`) into an MCAP file with zstd chunks, finished properly on
+//! Ctrl-C / SIGTERM or at `--duration`.
+
+use crate::common::{Common, stop_flag};
+use anyhow::{Context, Result};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressDrawTarget};
+use mti_driver::config::DriverConfig;
+use mti_schemas::recording::{ImuCovariance, Recorder};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+/// Arguments of `mti record`.
+#[derive(Debug, Args)]
+pub struct RecordArgs {
+    /// The MCAP file to write.
+    #[arg(short = 'o', long = "output")]
+    output: PathBuf,
+    /// Stop after this many seconds (default: until Ctrl-C / SIGTERM).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Topics to record, comma separated: raw, filtered.
+    #[arg(long, value_delimiter = ',', default_value = "raw,filtered")]
+    topics: Vec<mti_schemas::names::Topic>,
+}
+
+/// Runs `mti record`.
+pub fn run(common: &Common, args: RecordArgs) -> Result<()> {
+    use mti_schemas::names::Topic;
+    let file = common.file()?;
+    let driver: DriverConfig = file.section("driver")?;
+    let client = common.client()?;
+    let want_raw = args.topics.contains(&Topic::Raw);
+    let want_filtered = args.topics.contains(&Topic::Filtered);
+    let mut raw = client.subscribe_raw()?;
+    let mut filtered = client.subscribe_filtered()?;
+    let stop = stop_flag()?;
+    let cov = ImuCovariance::from_density(
+        driver.noise.gyr.noise_density,
+        driver.noise.acc.noise_density,
+        driver.rate,
+    );
+    let mut meta = BTreeMap::new();
+    meta.insert("recorded_by".to_owned(), "mti record".to_owned());
+    meta.insert("rate_hz".to_owned(), driver.rate.to_string());
+    let mut rec = Recorder::create(&args.output, &common.device, cov, &meta)
+        .with_context(|| format!("creating {}", args.output.display()))?;
+    let bar = ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr());
+    let until = args
+        .duration
+        .map(|s| Instant::now() + Duration::from_secs_f64(s.max(0.0)));
+    while !stop.load(Ordering::Relaxed) && until.is_none_or(|u| Instant::now() < u) {
+        mti_client::wait_any(&[&raw, &filtered], Duration::from_millis(50))?;
+        for s in raw.drain() {
+            let s = s?;
+            if want_raw {
+                rec.raw(&s)?;
+            }
+        }
+        for s in filtered.drain() {
+            let s = s?;
+            if want_filtered {
+                rec.filtered(&s)?;
+            }
+        }
+        let c = rec.counts();
+        bar.set_message(format!("raw {}  filtered {}", c.raw, c.filtered));
+        bar.tick();
+    }
+    bar.finish_and_clear();
+    let counts = rec
+        .finish()
+        .with_context(|| format!("finishing {}", args.output.display()))?;
+    let (r, f) = (raw.stats(), filtered.stats());
+    eprintln!(
+        "{}: raw {} filtered {} imu {} messages; missed raw {} filtered {}; sessions {}",
+        args.output.display(),
+        counts.raw,
+        counts.filtered,
+        counts.imu,
+        r.missed,
+        f.missed,
+        r.sessions.max(f.sessions)
+    );
+    if r.missed + f.missed > 0 {
+        tracing::warn!(
+            raw = r.missed,
+            filtered = f.missed,
+            "samples were missed while recording"
+        );
+    }
+    Ok(())
+}
