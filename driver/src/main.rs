@@ -73,6 +73,16 @@ enum Command {
     ListPorts,
     /// Emulate an MTi-10 on a pseudo-terminal whose slave LINK points to.
     Emulate(EmulateArgs),
+    /// Write a recording of the simulated MTi-10 as fast as the machine allows (raw, imu and
+    /// truth, one session), for replays and tests; `--rate`, `--profile`, `--seed` apply.
+    Simulate {
+        /// The MCAP file to write.
+        #[arg(long)]
+        output: PathBuf,
+        /// Length of the recording, s of device time.
+        #[arg(long)]
+        duration: f64,
+    },
 }
 
 /// `mti-driver emulate` options.
@@ -242,6 +252,7 @@ fn run(cli: Cli) -> Result<()> {
         Some(Command::Decode { input }) => return decode(input),
         Some(Command::ListPorts) => return list_ports(),
         Some(Command::Emulate(a)) => return emulate(&cli, a),
+        Some(Command::Simulate { output, duration }) => return simulate(&cli, output, *duration),
         _ => {}
     }
     let (driver, transport) = load(&cli)?;
@@ -389,5 +400,53 @@ fn record(rec: &mut Recorder, s: &RawImuSample, truth: Option<&ImuTruth>) -> Res
             ..*t
         })?;
     }
+    Ok(())
+}
+
+/// `mti-driver simulate`: the simulator's samples, stamped as a device's would be (arrival =
+/// the true instant), numbered as one session, written without pacing.
+fn simulate(cli: &Cli, output: &std::path::Path, duration: f64) -> Result<()> {
+    let (driver, _) = load(cli)?;
+    mti_schemas::config::check_range("command line", "--duration", duration, 1e-3, 1e7)?;
+    let seed = driver.seed.unwrap_or_else(rand::random);
+    let config = SimConfig {
+        rate_hz: driver.rate,
+        seed,
+        profile: driver.profile,
+        noise: driver.noise,
+    };
+    let mut source = SimSource::new(&config, driver.clock_drift_ppm);
+    let mut sim = mti_driver::sim::Simulator::new(&config);
+    let mut rec = open_recorder(output, &cli.device, &driver)?;
+    let session = mti_driver::publisher::new_session_id();
+    let n = (duration * driver.rate).round() as u64;
+    let start = mti_schemas::time::monotonic_ns();
+    for seq in 0..n {
+        let s = sim.next_sample();
+        let instant = start + (s.t_s * 1e9 / (1.0 + driver.clock_drift_ppm * 1e-6)) as u64;
+        let mut raw = source.to_raw(&s, instant);
+        raw.seq = seq;
+        raw.session = session;
+        raw.publish_ns = instant;
+        let t = &s.truth;
+        record(
+            &mut rec,
+            &raw,
+            Some(&ImuTruth {
+                seq,
+                session,
+                stamp_ns: raw.stamp_ns,
+                t_s: s.t_s,
+                gyr: t.gyr,
+                acc: t.acc,
+                mag: t.mag,
+                quat: t.quat,
+                temperature: t.temperature,
+                turn_on_bias: s.turn_on_bias,
+            }),
+        )?;
+    }
+    let counts = rec.finish().context("finishing the recording")?;
+    tracing::info!(raw = counts.raw, seed, output = %output.display(), "simulated recording written");
     Ok(())
 }

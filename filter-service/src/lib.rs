@@ -2,6 +2,7 @@
 //! filter bank that handles gaps, sessions and time steps, and the filter service that
 //! subscribes to `raw` and publishes `filtered`.
 
+pub mod allan;
 pub mod bank;
 pub mod config;
 pub mod filters;
