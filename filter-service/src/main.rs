@@ -52,6 +52,10 @@ enum Command {
         /// The recording to write (MCAP).
         #[arg(long)]
         output: PathBuf,
+        /// Read what a cut file still holds (a recorder killed before it finished): every
+        /// complete chunk up to the first missing or damaged one.
+        #[arg(long)]
+        salvage: bool,
     },
 }
 
@@ -72,8 +76,13 @@ fn run(cli: Cli) -> Result<()> {
         filter.algorithm = a;
     }
     validate_device(&cli.device)?;
-    if let Some(Command::Offline { input, output }) = &cli.command {
-        return offline(input, output, &cli.device, filter);
+    if let Some(Command::Offline {
+        input,
+        output,
+        salvage,
+    }) = &cli.command
+    {
+        return offline(input, output, &cli.device, filter, *salvage);
     }
 
     let stop = Arc::new(AtomicBool::new(false));
@@ -109,10 +118,20 @@ fn offline(
     output: &std::path::Path,
     device: &str,
     config: FilterConfig,
+    salvage: bool,
 ) -> Result<()> {
     use mti_filter::bank::FilterBank;
-    use mti_schemas::recording::{ImuCovariance, Recorder, read};
-    let rec = read(input, None).with_context(|| format!("reading {}", input.display()))?;
+    use mti_schemas::recording::{ImuCovariance, Recorder, read, read_salvage};
+    let rec = if salvage {
+        let (rec, complete) =
+            read_salvage(input, None).with_context(|| format!("salvaging {}", input.display()))?;
+        if !complete {
+            tracing::warn!(file = %input.display(), raw = rec.raw.len(), "the file is cut: kept its complete chunks");
+        }
+        rec
+    } else {
+        read(input, None).with_context(|| format!("reading {}", input.display()))?
+    };
     anyhow::ensure!(!rec.raw.is_empty(), "{}: no raw samples", input.display());
     let device = rec.device.clone().unwrap_or_else(|| device.to_owned());
     let rate = rate_of(&rec.raw);

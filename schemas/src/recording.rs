@@ -206,6 +206,9 @@ pub fn imu_cdr(
     diag(out, cov.acc_var, cov.acc_var);
 }
 
+/// Uncompressed bytes per chunk (about a second of raw, filtered and imu at 400 Hz).
+const CHUNK_BYTES: u64 = 256 * 1024;
+
 /// Writes a recording of one device's topics.
 pub struct Recorder {
     writer: mcap::Writer<BufWriter<File>>,
@@ -242,6 +245,8 @@ impl Recorder {
         let file = File::create(path).map_err(io)?;
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
+            // small chunks: a recorder killed without finishing loses at most about a second
+            .chunk_size(Some(CHUNK_BYTES))
             .profile("")
             .library(concat!("mti-shm ", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))
@@ -398,8 +403,27 @@ pub struct Recording {
 }
 
 /// Reads the `raw`, `filtered` and `truth` channels of `path` (of `device`, or of the first
-/// device found when `None`). The `imu` channel is derived from `raw` and not read back.
+/// device found when `None`), validating the chunk CRCs. The `imu` channel is derived from
+/// `raw` and not read back. A cut or damaged file is an error.
 pub fn read(path: &Path, device: Option<&str>) -> Result<Recording, RecordingError> {
+    read_with(path, device, false).map(|(r, _)| r)
+}
+
+/// Reads what a cut file still holds (a recorder killed before it finished): every complete
+/// chunk up to the first damaged or missing one. Returns the recording and whether the file
+/// was complete.
+pub fn read_salvage(
+    path: &Path,
+    device: Option<&str>,
+) -> Result<(Recording, bool), RecordingError> {
+    read_with(path, device, true)
+}
+
+fn read_with(
+    path: &Path,
+    device: Option<&str>,
+    salvage: bool,
+) -> Result<(Recording, bool), RecordingError> {
     let bytes = std::fs::read(path).map_err(|source| RecordingError::Io {
         path: path.to_owned(),
         source,
@@ -408,9 +432,23 @@ pub fn read(path: &Path, device: Option<&str>) -> Result<Recording, RecordingErr
         path: path.to_owned(),
         source,
     };
+    use mcap::read::Options;
+    let options = if salvage {
+        Options::ValidateChunkCrcs | Options::IgnoreEndMagic
+    } else {
+        Options::ValidateChunkCrcs.into()
+    };
     let mut out = Recording::default();
-    for message in mcap::MessageStream::new(&bytes).map_err(mc)? {
-        let m = message.map_err(mc)?;
+    let mut complete = true;
+    for message in mcap::MessageStream::new_with_options(&bytes, options).map_err(mc)? {
+        let m = match message {
+            Ok(m) => m,
+            Err(_) if salvage => {
+                complete = false;
+                break;
+            }
+            Err(e) => return Err(mc(e)),
+        };
         let topic = m.channel.topic.as_str();
         let Some(rest) = topic.strip_prefix("/mti/") else {
             continue;
@@ -445,7 +483,7 @@ pub fn read(path: &Path, device: Option<&str>) -> Result<Recording, RecordingErr
             out.device = Some(dev.to_owned());
         }
     }
-    Ok(out)
+    Ok((out, complete))
 }
 
 #[cfg(test)]
@@ -511,6 +549,17 @@ mod tests {
         std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
         let e = read(&cut, None).unwrap_err().to_string();
         assert!(e.contains("cut.mcap"), "{e}");
+        // … but its complete chunks can be salvaged, in order
+        let (part, complete) = read_salvage(&cut, None).unwrap();
+        assert!(!complete);
+        assert!(
+            !part.raw.is_empty() && part.raw.len() < 500,
+            "{}",
+            part.raw.len()
+        );
+        assert!(part.raw.iter().zip(&raws).all(|(a, b)| a == b));
+        let (whole, complete) = read_salvage(&path, None).unwrap();
+        assert!(complete && whole.raw.len() == 500);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -233,3 +233,42 @@ fn mti_record_holds_every_sample_published_in_its_window() -> Result<()> {
     );
     Ok(())
 }
+
+#[test]
+fn a_killed_recorder_leaves_complete_chunks_that_can_be_salvaged() -> Result<()> {
+    let inst = Instance::new("")?;
+    let _driver = inst.spawn("mti-driver", &["--rate", "400", "--seed", "4"])?;
+    let out = inst.dir().join("killed.mcap");
+    let out_s = out.display().to_string();
+    let mut rec = inst.spawn("mti", &["record", "-o", &out_s])?;
+    std::thread::sleep(Duration::from_secs(4));
+    rec.signal(libc::SIGKILL);
+    let _ = rec.wait_exit(Duration::from_secs(2))?;
+    assert!(
+        read(&out, None).is_err(),
+        "a killed recording is incomplete"
+    );
+    let fixed = inst.dir().join("fixed.mcap");
+    let st = Command::new(bin("mti-filter"))
+        .args(["offline", "--salvage", "--input"])
+        .arg(&out)
+        .arg("--output")
+        .arg(&fixed)
+        .output()?;
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let r = read(&fixed, None)?;
+    assert!(
+        r.raw.len() > 200,
+        "salvaged {} raw samples of about 1600",
+        r.raw.len()
+    );
+    assert!(
+        r.raw.windows(2).all(|w| w[1].seq == w[0].seq + 1),
+        "salvaged samples are contiguous"
+    );
+    Ok(())
+}
