@@ -406,7 +406,12 @@ pub struct Recording {
 /// device found when `None`), validating the chunk CRCs. The `imu` channel is derived from
 /// `raw` and not read back. A cut or damaged file is an error.
 pub fn read(path: &Path, device: Option<&str>) -> Result<Recording, RecordingError> {
-    read_with(path, device, false).map(|(r, _)| r)
+    read_with(path, device, false, true).map(|(r, _)| r)
+}
+
+/// Reads only the `raw` channel (what a replay needs; the other channels are not decoded).
+pub fn read_raw(path: &Path, device: Option<&str>) -> Result<Vec<RawImuSample>, RecordingError> {
+    read_with(path, device, false, false).map(|(r, _)| r.raw)
 }
 
 /// Reads what a cut file still holds (a recorder killed before it finished): every complete
@@ -416,13 +421,14 @@ pub fn read_salvage(
     path: &Path,
     device: Option<&str>,
 ) -> Result<(Recording, bool), RecordingError> {
-    read_with(path, device, true)
+    read_with(path, device, true, true)
 }
 
 fn read_with(
     path: &Path,
     device: Option<&str>,
     salvage: bool,
+    all_channels: bool,
 ) -> Result<(Recording, bool), RecordingError> {
     let bytes = std::fs::read(path).map_err(|source| RecordingError::Io {
         path: path.to_owned(),
@@ -471,10 +477,10 @@ fn read_with(
             "raw" => out
                 .raw
                 .push(serde_json::from_slice(&m.data).map_err(decode_err)?),
-            "filtered" => out
+            "filtered" if all_channels => out
                 .filtered
                 .push(serde_json::from_slice(&m.data).map_err(decode_err)?),
-            "truth" => out
+            "truth" if all_channels => out
                 .truth
                 .push(serde_json::from_slice(&m.data).map_err(decode_err)?),
             _ => continue,

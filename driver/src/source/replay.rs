@@ -48,12 +48,12 @@ pub struct ReplaySource {
 impl ReplaySource {
     /// Loads the `raw` channel of `device` (or of the first device) from `path`.
     pub fn open(path: &Path, device: Option<&str>, speed: Speed, looping: bool) -> Result<Self> {
-        let rec = mti_schemas::recording::read(path, device)
+        let raw = mti_schemas::recording::read_raw(path, device)
             .with_context(|| format!("reading the recording {}", path.display()))?;
-        if rec.raw.is_empty() {
+        if raw.is_empty() {
             bail!("{}: no raw samples to replay", path.display());
         }
-        Ok(Self::new(rec.raw, speed, looping))
+        Ok(Self::new(raw, speed, looping))
     }
 
     /// Replays `samples`.
