@@ -428,23 +428,7 @@ fn simulate(cli: &Cli, output: &std::path::Path, duration: f64) -> Result<()> {
         raw.seq = seq;
         raw.session = session;
         raw.publish_ns = instant;
-        let t = &s.truth;
-        record(
-            &mut rec,
-            &raw,
-            Some(&ImuTruth {
-                seq,
-                session,
-                stamp_ns: raw.stamp_ns,
-                t_s: s.t_s,
-                gyr: t.gyr,
-                acc: t.acc,
-                mag: t.mag,
-                quat: t.quat,
-                temperature: t.temperature,
-                turn_on_bias: s.turn_on_bias,
-            }),
-        )?;
+        record(&mut rec, &raw, Some(&s.truth_record(raw.stamp_ns)))?;
     }
     let counts = rec.finish().context("finishing the recording")?;
     tracing::info!(raw = counts.raw, seed, output = %output.display(), "simulated recording written");

@@ -228,3 +228,36 @@ pub fn comm(pid: u32) -> String {
         .trim()
         .to_owned()
 }
+
+/// Records `count` simulated samples at `rate` Hz (seed 5, plus `extra` driver arguments)
+/// with the real `mti-driver --record`, paced in real time.
+pub fn record_sim(
+    inst: &Instance,
+    path: &Path,
+    rate: u32,
+    count: u32,
+    extra: &[&str],
+) -> Result<()> {
+    let out = Command::new(bin("mti-driver"))
+        .arg("--config")
+        .arg(&inst.config_path)
+        .args([
+            "--rate",
+            &rate.to_string(),
+            "--count",
+            &count.to_string(),
+            "--seed",
+            "5",
+        ])
+        .args(extra)
+        .arg("--record")
+        .arg(path)
+        .output()?;
+    if !out.status.success() {
+        bail!(
+            "mti-driver --record failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    Ok(())
+}

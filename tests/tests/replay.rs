@@ -3,42 +3,16 @@
 
 use anyhow::{Context, Result};
 use mti_schemas::recording::read;
-use mti_tests::{Instance, bin};
+use mti_tests::{Instance, bin, record_sim};
 use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
-
-/// Records `count` simulated samples at `rate` Hz with `mti-driver --record`.
-fn make_recording(inst: &Instance, path: &Path, rate: u32, count: u32) -> Result<()> {
-    let out = Command::new(bin("mti-driver"))
-        .arg("--config")
-        .arg(&inst.config_path)
-        .args([
-            "--rate",
-            &rate.to_string(),
-            "--count",
-            &count.to_string(),
-            "--seed",
-            "5",
-            "--profile",
-            "drone",
-        ])
-        .arg("--record")
-        .arg(path)
-        .output()?;
-    anyhow::ensure!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    Ok(())
-}
 
 #[test]
 fn a_recording_holds_raw_and_truth_and_offline_keeps_truth() -> Result<()> {
     let inst = Instance::new("")?;
     let rec = inst.dir().join("sim.mcap");
-    make_recording(&inst, &rec, 1000, 1500)?;
+    record_sim(&inst, &rec, 1000, 1500, &["--profile", "drone"])?;
     let r = read(&rec, None)?;
     assert_eq!(r.raw.len(), 1500);
     assert_eq!(r.truth.len(), 1500);
@@ -71,7 +45,7 @@ fn a_recording_holds_raw_and_truth_and_offline_keeps_truth() -> Result<()> {
 fn a_replay_at_full_speed_delivers_every_sample_equal_to_offline() -> Result<()> {
     let inst = Instance::new("")?;
     let rec = inst.dir().join("sim.mcap");
-    make_recording(&inst, &rec, 2000, 6000)?;
+    record_sim(&inst, &rec, 2000, 6000, &["--profile", "drone"])?;
     let off = inst.dir().join("offline.mcap");
     let st = Command::new(bin("mti-filter"))
         .args(["offline", "--input"])
@@ -123,7 +97,7 @@ fn a_replay_at_full_speed_delivers_every_sample_equal_to_offline() -> Result<()>
 fn cut_and_corrupted_recordings_are_refused_with_the_file_named() -> Result<()> {
     let inst = Instance::new("")?;
     let rec = inst.dir().join("sim.mcap");
-    make_recording(&inst, &rec, 1000, 500)?;
+    record_sim(&inst, &rec, 1000, 500, &["--profile", "drone"])?;
     let bytes = std::fs::read(&rec)?;
     let cut = inst.dir().join("cut.mcap");
     std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3])?;
@@ -166,7 +140,7 @@ fn cut_and_corrupted_recordings_are_refused_with_the_file_named() -> Result<()> 
 fn the_pypi_mcap_readers_validate_the_crcs_and_decode_the_cdr_channel() -> Result<()> {
     let inst = Instance::new("")?;
     let rec = inst.dir().join("sim.mcap");
-    make_recording(&inst, &rec, 1000, 800)?;
+    record_sim(&inst, &rec, 1000, 800, &["--profile", "drone"])?;
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/check_mcap.py");
     let out = Command::new("python3")
         .arg(&script)

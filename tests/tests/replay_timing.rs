@@ -3,39 +3,14 @@
 
 use anyhow::Result;
 use mti_schemas::recording::read;
-use mti_tests::{Instance, bin};
-use std::path::Path;
-use std::process::Command;
+use mti_tests::{Instance, record_sim};
 use std::time::{Duration, Instant};
-
-fn make_recording(inst: &Instance, path: &Path, rate: u32, count: u32) -> Result<()> {
-    let out = Command::new(bin("mti-driver"))
-        .arg("--config")
-        .arg(&inst.config_path)
-        .args([
-            "--rate",
-            &rate.to_string(),
-            "--count",
-            &count.to_string(),
-            "--seed",
-            "5",
-        ])
-        .arg("--record")
-        .arg(path)
-        .output()?;
-    anyhow::ensure!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    Ok(())
-}
 
 #[test]
 fn a_replay_at_speed_1_keeps_the_recorded_spacing() -> Result<()> {
     let inst = Instance::new("")?;
     let rec = inst.dir().join("sim.mcap");
-    make_recording(&inst, &rec, 500, 2500)?;
+    record_sim(&inst, &rec, 500, 2500, &[])?;
     let recorded = read(&rec, None)?.raw;
     let client = inst.client()?;
     let mut sub = client.subscribe_raw()?;

@@ -76,6 +76,24 @@ impl SimSample {
         | present::PACKET_COUNTER
         | present::SAMPLE_TIME_FINE;
 
+    /// The truth as recorded on the `truth` channel, for the sample stamped `stamp_ns`
+    /// (`seq` and `session` are the recorder's to set).
+    pub fn truth_record(&self, stamp_ns: u64) -> mti_schemas::recording::ImuTruth {
+        let t = &self.truth;
+        mti_schemas::recording::ImuTruth {
+            seq: 0,
+            session: 0,
+            stamp_ns,
+            t_s: self.t_s,
+            gyr: t.gyr,
+            acc: t.acc,
+            mag: t.mag,
+            quat: t.quat,
+            temperature: t.temperature,
+            turn_on_bias: self.turn_on_bias,
+        }
+    }
+
     /// The reference a filter is scored against: truth plus the turn-on bias, gyr then acc.
     pub fn scoring_truth(&self) -> ([f64; 3], [f64; 3]) {
         let b = &self.turn_on_bias;

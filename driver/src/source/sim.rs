@@ -92,21 +92,9 @@ impl Source for SimSource {
         self.index += 1;
         let s = self.sim.next_sample();
         let raw = self.to_raw(&s, monotonic_ns());
-        let t = &s.truth;
         Ok(Some(SourceSample {
             raw,
-            truth: Some(mti_schemas::recording::ImuTruth {
-                seq: 0,
-                session: 0,
-                stamp_ns: raw.stamp_ns,
-                t_s: s.t_s,
-                gyr: t.gyr,
-                acc: t.acc,
-                mag: t.mag,
-                quat: t.quat,
-                temperature: t.temperature,
-                turn_on_bias: s.turn_on_bias,
-            }),
+            truth: Some(s.truth_record(raw.stamp_ns)),
             new_session: false,
         }))
     }
