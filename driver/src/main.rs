@@ -301,7 +301,7 @@ fn run(cli: Cli) -> Result<()> {
                 bail!("--source replay needs --replay FILE.mcap");
             };
             let source = ReplaySource::open(path, None, cli.speed, cli.looping)?;
-            tracing::info!(file = %path.display(), samples = source.len(), speed = ?cli.speed, "replaying");
+            tracing::info!(file = %path.display(), samples = source.expected(), speed = ?cli.speed, "replaying");
             Box::new(source)
         }
     };

@@ -188,10 +188,19 @@ fn mti_record_holds_every_sample_published_in_its_window() -> Result<()> {
         n,
         "every seq between the first and the last recorded"
     );
+    // The filtered topic runs behind raw by the filter's latency, so its window is shifted by
+    // that much (a few samples; up to 0.25 s allowed for a loaded machine) but just as whole.
+    let f = &r.filtered;
+    anyhow::ensure!(!f.is_empty(), "no filtered sample recorded");
+    assert_eq!(
+        f[f.len() - 1].seq - f[0].seq + 1,
+        f.len() as u64,
+        "every filtered seq between the first and the last recorded"
+    );
     assert!(
-        r.filtered.len() as u64 + 10 > n,
+        f.len() as u64 + 100 > n,
         "filtered {} of raw {n}",
-        r.filtered.len()
+        f.len()
     );
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/check_mcap.py");
     let py = Command::new("python3")

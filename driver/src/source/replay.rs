@@ -6,6 +6,7 @@ use super::sim::sleep_until;
 use super::{Source, SourceSample};
 use anyhow::{Context, Result, bail};
 use mti_schemas::RawImuSample;
+use mti_schemas::recording::RawStream;
 use mti_schemas::time::monotonic_ns;
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
@@ -35,9 +36,11 @@ impl std::str::FromStr for Speed {
     }
 }
 
-/// Replays the raw samples of a recording.
+/// Replays the raw samples of a recording. The file is decoded on a background thread while
+/// the first samples are already going out; every sample is kept for the next pass of a loop.
 pub struct ReplaySource {
     samples: Vec<RawImuSample>,
+    stream: Option<RawStream>,
     speed: Speed,
     looping: bool,
     index: usize,
@@ -47,19 +50,28 @@ pub struct ReplaySource {
 
 impl ReplaySource {
     /// Loads the `raw` channel of `device` (or of the first device) from `path`.
+    /// The file's CRCs are checked before this returns; a message that does not decode later
+    /// ends the replay with an error.
     pub fn open(path: &Path, device: Option<&str>, speed: Speed, looping: bool) -> Result<Self> {
-        let raw = mti_schemas::recording::read_raw(path, device)
+        let stream = mti_schemas::recording::stream_raw(path, device)
             .with_context(|| format!("reading the recording {}", path.display()))?;
-        if raw.is_empty() {
+        let expected = stream.expected().unwrap_or(0);
+        let mut source = Self::new(Vec::new(), speed, looping);
+        source
+            .samples
+            .reserve(usize::try_from(expected).unwrap_or(0));
+        source.stream = Some(stream);
+        if !source.load_more()? {
             bail!("{}: no raw samples to replay", path.display());
         }
-        Ok(Self::new(raw, speed, looping))
+        Ok(source)
     }
 
     /// Replays `samples`.
     pub fn new(samples: Vec<RawImuSample>, speed: Speed, looping: bool) -> Self {
         Self {
             samples,
+            stream: None,
             speed,
             looping,
             index: 0,
@@ -68,9 +80,34 @@ impl ReplaySource {
         }
     }
 
-    /// Samples per pass.
+    /// Samples loaded so far (all of a pass once the file is decoded).
     pub fn len(&self) -> usize {
         self.samples.len()
+    }
+
+    /// Samples the file says it holds, when it says (else those loaded so far).
+    pub fn expected(&self) -> usize {
+        self.stream
+            .as_ref()
+            .and_then(RawStream::expected)
+            .and_then(|n| usize::try_from(n).ok())
+            .unwrap_or(self.samples.len())
+    }
+
+    /// Takes the next non-empty batch of the file; false at its end.
+    fn load_more(&mut self) -> Result<bool> {
+        while let Some(stream) = self.stream.as_mut() {
+            match stream.next() {
+                Some(Ok(batch)) if batch.is_empty() => continue,
+                Some(Ok(batch)) => {
+                    self.samples.extend_from_slice(&batch);
+                    return Ok(true);
+                }
+                Some(Err(e)) => return Err(e).context("reading the recording"),
+                None => self.stream = None,
+            }
+        }
+        Ok(false)
     }
 
     /// True when the recording holds no sample.
@@ -81,6 +118,9 @@ impl ReplaySource {
 
 impl Source for ReplaySource {
     fn next_sample(&mut self, stop: &AtomicBool) -> Result<Option<SourceSample>> {
+        if self.index >= self.samples.len() && self.stream.is_some() {
+            self.load_more()?;
+        }
         if self.index >= self.samples.len() {
             if !self.looping || self.samples.is_empty() {
                 return Ok(None);

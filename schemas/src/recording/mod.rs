@@ -15,12 +15,15 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
+mod reader;
+pub use reader::{RawStream, Recording, read, read_raw, read_salvage, stream_raw};
+
 /// JSON Schema of `mti.RawImuSample`.
-pub const RAW_SCHEMA: &str = include_str!("../jsonschema/RawImuSample.json");
+pub const RAW_SCHEMA: &str = include_str!("../../jsonschema/RawImuSample.json");
 /// JSON Schema of `mti.FilteredImuSample`.
-pub const FILTERED_SCHEMA: &str = include_str!("../jsonschema/FilteredImuSample.json");
+pub const FILTERED_SCHEMA: &str = include_str!("../../jsonschema/FilteredImuSample.json");
 /// JSON Schema of `mti.ImuTruth`.
-pub const TRUTH_SCHEMA: &str = include_str!("../jsonschema/ImuTruth.json");
+pub const TRUTH_SCHEMA: &str = include_str!("../../jsonschema/ImuTruth.json");
 
 /// `sensor_msgs/msg/Imu` with its dependencies, in the `ros2msg` schema encoding.
 pub const IMU_MSG: &str = "\
@@ -95,6 +98,20 @@ pub enum RecordingError {
         path: PathBuf,
         /// The MCAP error.
         source: mcap::McapError,
+    },
+    /// A checksum over part of the file does not match: the file is damaged.
+    #[error(
+        "{path}: damaged: the {section} CRC does not match (stored {stored:#010x}, computed {computed:#010x})"
+    )]
+    Damaged {
+        /// The file.
+        path: PathBuf,
+        /// Which part of the file: `data section` or `summary section`.
+        section: &'static str,
+        /// The CRC the file stores.
+        stored: u32,
+        /// The CRC of the bytes as read.
+        computed: u32,
     },
     /// A message did not decode as its channel's type.
     #[error("{path}: message {sequence} on {topic} does not decode: {source}")]
@@ -387,109 +404,6 @@ impl Recorder {
             })?;
         Ok(self.counts)
     }
-}
-
-/// The mti channels of a recording, decoded.
-#[derive(Debug, Clone, Default)]
-pub struct Recording {
-    /// `raw` samples in file order.
-    pub raw: Vec<RawImuSample>,
-    /// `filtered` samples in file order.
-    pub filtered: Vec<FilteredImuSample>,
-    /// `truth` in file order.
-    pub truth: Vec<ImuTruth>,
-    /// The device of the channels read.
-    pub device: Option<String>,
-}
-
-/// Reads the `raw`, `filtered` and `truth` channels of `path` (of `device`, or of the first
-/// device found when `None`), validating the chunk CRCs. The `imu` channel is derived from
-/// `raw` and not read back. A cut or damaged file is an error.
-pub fn read(path: &Path, device: Option<&str>) -> Result<Recording, RecordingError> {
-    read_with(path, device, false, true).map(|(r, _)| r)
-}
-
-/// Reads only the `raw` channel (what a replay needs; the other channels are not decoded).
-pub fn read_raw(path: &Path, device: Option<&str>) -> Result<Vec<RawImuSample>, RecordingError> {
-    read_with(path, device, false, false).map(|(r, _)| r.raw)
-}
-
-/// Reads what a cut file still holds (a recorder killed before it finished): every complete
-/// chunk up to the first damaged or missing one. Returns the recording and whether the file
-/// was complete.
-pub fn read_salvage(
-    path: &Path,
-    device: Option<&str>,
-) -> Result<(Recording, bool), RecordingError> {
-    read_with(path, device, true, true)
-}
-
-fn read_with(
-    path: &Path,
-    device: Option<&str>,
-    salvage: bool,
-    all_channels: bool,
-) -> Result<(Recording, bool), RecordingError> {
-    let bytes = std::fs::read(path).map_err(|source| RecordingError::Io {
-        path: path.to_owned(),
-        source,
-    })?;
-    let mc = |source| RecordingError::Mcap {
-        path: path.to_owned(),
-        source,
-    };
-    use mcap::read::Options;
-    let options = if salvage {
-        Options::ValidateChunkCrcs | Options::IgnoreEndMagic
-    } else {
-        Options::ValidateChunkCrcs.into()
-    };
-    let mut out = Recording::default();
-    let mut complete = true;
-    for message in mcap::MessageStream::new_with_options(&bytes, options).map_err(mc)? {
-        let m = match message {
-            Ok(m) => m,
-            Err(_) if salvage => {
-                complete = false;
-                break;
-            }
-            Err(e) => return Err(mc(e)),
-        };
-        let topic = m.channel.topic.as_str();
-        let Some(rest) = topic.strip_prefix("/mti/") else {
-            continue;
-        };
-        let Some((dev, channel)) = rest.split_once('/') else {
-            continue;
-        };
-        match (&out.device, device) {
-            (_, Some(want)) if want != dev => continue,
-            (Some(seen), None) if seen != dev => continue,
-            _ => {}
-        }
-        let decode_err = |source| RecordingError::Decode {
-            path: path.to_owned(),
-            topic: topic.to_owned(),
-            sequence: m.sequence,
-            source,
-        };
-        match channel {
-            "raw" => out
-                .raw
-                .push(serde_json::from_slice(&m.data).map_err(decode_err)?),
-            "filtered" if all_channels => out
-                .filtered
-                .push(serde_json::from_slice(&m.data).map_err(decode_err)?),
-            "truth" if all_channels => out
-                .truth
-                .push(serde_json::from_slice(&m.data).map_err(decode_err)?),
-            _ => continue,
-        }
-        if out.device.is_none() {
-            out.device = Some(dev.to_owned());
-        }
-    }
-    Ok((out, complete))
 }
 
 #[cfg(test)]
