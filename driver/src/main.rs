@@ -318,7 +318,12 @@ fn run(cli: Cli) -> Result<()> {
         .with_context(|| format!("publishing mti/{}/raw", cli.device))?;
     tracing::info!(session = format!("{:016x}", publisher.session()), device = %cli.device, "publishing");
     let mut recorder = match &cli.record {
-        Some(path) => Some(open_recorder(path, &cli.device, &driver)?),
+        Some(path) => Some(open_recorder(
+            path,
+            &cli.device,
+            &driver,
+            source.metadata(),
+        )?),
         None => None,
     };
     if lossless {
@@ -368,26 +373,33 @@ fn run(cli: Cli) -> Result<()> {
     Ok(())
 }
 
-fn open_recorder(path: &std::path::Path, device: &str, driver: &DriverConfig) -> Result<Recorder> {
+/// Creates a recording with what the driver knows in its metadata (the source's device id,
+/// product code and firmware, the rate, the configuration) and the configuration attached as
+/// `config.toml`.
+fn open_recorder(
+    path: &std::path::Path,
+    device: &str,
+    driver: &DriverConfig,
+    source_metadata: std::collections::BTreeMap<String, String>,
+) -> Result<Recorder> {
     let cov = ImuCovariance::from_density(
         driver.noise.gyr.noise_density,
         driver.noise.acc.noise_density,
         driver.rate,
     );
-    let mut meta = std::collections::BTreeMap::new();
+    let mut meta = source_metadata;
     meta.insert(
         "source".to_owned(),
         format!("{:?}", driver.source).to_lowercase(),
     );
-    meta.insert("rate_hz".to_owned(), driver.rate.to_string());
-    if driver.source == SourceKind::Sim {
-        meta.insert("product_code".to_owned(), "simulated MTi-10".to_owned());
-    }
-    meta.insert(
-        "config".to_owned(),
-        toml::to_string(driver).unwrap_or_default(),
-    );
-    Ok(Recorder::create(path, device, cov, &meta)?)
+    // the device's applied rate, when the source knows it, wins over the requested one
+    meta.entry("rate_hz".to_owned())
+        .or_insert_with(|| driver.rate.to_string());
+    let config = toml::to_string(driver).context("writing the configuration as TOML")?;
+    meta.insert("config".to_owned(), config.clone());
+    let mut rec = Recorder::create(path, device, cov, &meta)?;
+    rec.attach("config.toml", "application/toml", config.as_bytes())?;
+    Ok(rec)
 }
 
 fn record(rec: &mut Recorder, s: &RawImuSample, truth: Option<&ImuTruth>) -> Result<()> {
@@ -417,7 +429,7 @@ fn simulate(cli: &Cli, output: &std::path::Path, duration: f64) -> Result<()> {
     };
     let mut source = SimSource::new(&config, driver.clock_drift_ppm);
     let mut sim = mti_driver::sim::Simulator::new(&config);
-    let mut rec = open_recorder(output, &cli.device, &driver)?;
+    let mut rec = open_recorder(output, &cli.device, &driver, source.metadata())?;
     let session = mti_driver::publisher::new_session_id();
     let n = (duration * driver.rate).round() as u64;
     let start = mti_schemas::time::monotonic_ns();

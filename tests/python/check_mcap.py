@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Reads an mti-shm recording with the PyPI `mcap` and `mcap-ros2-support` readers, as a
 ROS 2 or Foxglove user would: validates the CRCs, counts the messages per channel, decodes
-the CDR `sensor_msgs/msg/Imu` channel and compares it with the JSON `raw` channel.
+the CDR `sensor_msgs/msg/Imu` channel and compares it with the JSON `raw` channel; lists the
+metadata records and attachments.
 
 Usage: check_mcap.py FILE.mcap [--expect-raw N]. Prints one JSON line of counts; exits 1 on
 any mismatch."""
@@ -20,6 +21,8 @@ def main() -> int:
     counts = {}
     raw = {}
     imu = {}
+    metadata = {}
+    attachments = []
     with open(path, "rb") as f:
         reader = make_reader(f, validate_crcs=True)
         summary = reader.get_summary()
@@ -39,6 +42,10 @@ def main() -> int:
                 if channel.id not in decoders:
                     decoders[channel.id] = factory.decoder_for(channel.message_encoding, schema)
                 imu[message.sequence] = decoders[channel.id](message.data)
+        for m in reader.iter_metadata():
+            metadata[m.name] = dict(m.metadata)
+        for a in reader.iter_attachments():
+            attachments.append({"name": a.name, "media_type": a.media_type, "size": len(a.data)})
         # the summary's statistics agree with what was read
         stats = summary.statistics if summary else None
         if stats is not None and stats.message_count != sum(counts.values()):
@@ -55,7 +62,8 @@ def main() -> int:
             bad += 1
         if m.linear_acceleration_covariance[0] <= 0.0 or m.orientation_covariance[0] != -1.0:
             bad += 1
-    print(json.dumps({"counts": counts, "imu_mismatches": bad}))
+    print(json.dumps({"counts": counts, "imu_mismatches": bad, "metadata": metadata,
+                      "attachments": attachments}))
     if bad or not raw or len(raw) != len(imu):
         return 1
     if expect is not None and len(raw) != expect:

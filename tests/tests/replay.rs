@@ -158,6 +158,53 @@ fn the_pypi_mcap_readers_validate_the_crcs_and_decode_the_cdr_channel() -> Resul
     assert_eq!(v["counts"]["/mti/imu0/imu"], 800);
     assert_eq!(v["counts"]["/mti/imu0/truth"], 800);
     assert_eq!(v["imu_mismatches"], 0);
+    // what Foxglove and rosbag2 users look for: the device and the config that made the file
+    let meta = &v["metadata"]["mti-shm"];
+    assert_eq!(meta["device_id"], "simulated", "{meta}");
+    assert_eq!(meta["product_code"], "MTi-10 (simulated)");
+    assert_eq!(meta["rate_hz"], "1000");
+    assert_eq!(meta["mti_shm_version"], env!("CARGO_PKG_VERSION"));
+    assert!(
+        meta["config"]
+            .as_str()
+            .is_some_and(|c| c.contains("rate = 1000")),
+        "{meta}"
+    );
+    let att = &v["attachments"][0];
+    assert_eq!(att["name"], "config.toml");
+    assert_eq!(att["media_type"], "application/toml");
+    assert!(att["size"].as_u64().is_some_and(|n| n > 100), "{att}");
+
+    // a recording of a replay keeps the device it came from, and says where it came from
+    let rep = inst.dir().join("replayed.mcap");
+    let st = Command::new(bin("mti-driver"))
+        .arg("--config")
+        .arg(&inst.config_path)
+        .args(["--source", "replay", "--speed", "100", "--replay"])
+        .arg(&rec)
+        .arg("--record")
+        .arg(&rep)
+        .output()?;
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let out = Command::new("python3").arg(&script).arg(&rep).output()?;
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}");
+    let v: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap_or("{}"))?;
+    let meta = &v["metadata"]["mti-shm"];
+    assert_eq!(meta["device_id"], "simulated", "{meta}");
+    assert_eq!(meta["source"], "replay");
+    assert_eq!(meta["rate_hz"], "1000");
+    assert!(
+        meta["replayed_from"]
+            .as_str()
+            .is_some_and(|f| f.ends_with("sim.mcap")),
+        "{meta}"
+    );
+    assert_eq!(v["counts"]["/mti/imu0/raw"], 800);
     Ok(())
 }
 
@@ -197,11 +244,7 @@ fn mti_record_holds_every_sample_published_in_its_window() -> Result<()> {
         f.len() as u64,
         "every filtered seq between the first and the last recorded"
     );
-    assert!(
-        f.len() as u64 + 100 > n,
-        "filtered {} of raw {n}",
-        f.len()
-    );
+    assert!(f.len() as u64 + 100 > n, "filtered {} of raw {n}", f.len());
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/check_mcap.py");
     let py = Command::new("python3")
         .arg(&script)

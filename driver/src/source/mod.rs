@@ -7,6 +7,7 @@ pub mod serial;
 pub mod sim;
 
 use mti_schemas::RawImuSample;
+use std::collections::BTreeMap;
 use std::sync::atomic::AtomicBool;
 
 /// A sample with what only some sources know.
@@ -25,4 +26,10 @@ pub trait Source {
     /// Waits for and returns the next sample; `None` when the source is finished or `stop`
     /// was raised while waiting.
     fn next_sample(&mut self, stop: &AtomicBool) -> anyhow::Result<Option<SourceSample>>;
+
+    /// What the source knows of its device, for a recording's metadata: `device_id`,
+    /// `product_code`, `firmware`, … (nothing by default).
+    fn metadata(&self) -> BTreeMap<String, String> {
+        BTreeMap::new()
+    }
 }

@@ -41,6 +41,8 @@ impl std::str::FromStr for Speed {
 pub struct ReplaySource {
     samples: Vec<RawImuSample>,
     stream: Option<RawStream>,
+    recorded: std::collections::BTreeMap<String, String>,
+    from: Option<String>,
     speed: Speed,
     looping: bool,
     index: usize,
@@ -60,6 +62,14 @@ impl ReplaySource {
         source
             .samples
             .reserve(usize::try_from(expected).unwrap_or(0));
+        // what the recording says of its device carries over into a recording of the replay
+        source.recorded = stream
+            .metadata()
+            .iter()
+            .filter(|(k, _)| !matches!(k.as_str(), "config" | "mti_shm_version"))
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect();
+        source.from = Some(path.display().to_string());
         source.stream = Some(stream);
         if !source.load_more()? {
             bail!("{}: no raw samples to replay", path.display());
@@ -72,6 +82,8 @@ impl ReplaySource {
         Self {
             samples,
             stream: None,
+            recorded: std::collections::BTreeMap::new(),
+            from: None,
             speed,
             looping,
             index: 0,
@@ -117,6 +129,14 @@ impl ReplaySource {
 }
 
 impl Source for ReplaySource {
+    fn metadata(&self) -> std::collections::BTreeMap<String, String> {
+        let mut m = self.recorded.clone();
+        if let Some(from) = &self.from {
+            m.insert("replayed_from".to_owned(), from.clone());
+        }
+        m
+    }
+
     fn next_sample(&mut self, stop: &AtomicBool) -> Result<Option<SourceSample>> {
         if self.index >= self.samples.len() && self.stream.is_some() {
             self.load_more()?;

@@ -417,6 +417,19 @@ impl SerialSource {
 }
 
 impl Source for SerialSource {
+    fn metadata(&self) -> std::collections::BTreeMap<String, String> {
+        let mut m = std::collections::BTreeMap::new();
+        m.insert("port".to_owned(), self.settings.port.clone());
+        if let Some(info) = &self.info {
+            m.insert("device_id".to_owned(), info.device_id.to_string());
+            m.insert("product_code".to_owned(), info.product_code.clone());
+            m.insert("firmware".to_owned(), info.firmware.to_string());
+            m.insert("baud".to_owned(), info.baud.to_string());
+            m.insert("rate_hz".to_owned(), info.packet_rate_hz.to_string());
+        }
+        m
+    }
+
     fn next_sample(&mut self, stop: &AtomicBool) -> anyhow::Result<Option<SourceSample>> {
         loop {
             if let Some(s) = self.pending.pop_front() {

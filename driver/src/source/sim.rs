@@ -84,6 +84,13 @@ pub fn sleep_until(deadline_ns: u64, stop: &AtomicBool) -> bool {
 }
 
 impl Source for SimSource {
+    fn metadata(&self) -> std::collections::BTreeMap<String, String> {
+        std::collections::BTreeMap::from([
+            ("device_id".to_owned(), "simulated".to_owned()),
+            ("product_code".to_owned(), "MTi-10 (simulated)".to_owned()),
+        ])
+    }
+
     fn next_sample(&mut self, stop: &AtomicBool) -> anyhow::Result<Option<SourceSample>> {
         let due = self.start_ns + (self.index as f64 * self.period_ns) as u64;
         if !sleep_until(due, stop) {

@@ -18,6 +18,10 @@ use thiserror::Error;
 mod reader;
 pub use reader::{RawStream, Recording, read, read_raw, read_salvage, stream_raw};
 
+/// Name of the metadata record holding what the recorder knew (device id, product code,
+/// firmware, rate, project version, config …).
+pub const METADATA_NAME: &str = "mti-shm";
+
 /// JSON Schema of `mti.RawImuSample`.
 pub const RAW_SCHEMA: &str = include_str!("../../jsonschema/RawImuSample.json");
 /// JSON Schema of `mti.FilteredImuSample`.
@@ -306,7 +310,7 @@ impl Recorder {
         );
         writer
             .write_metadata(&mcap::records::Metadata {
-                name: "mti-shm".to_owned(),
+                name: METADATA_NAME.to_owned(),
                 metadata: meta,
             })
             .map_err(mc)?;
@@ -356,6 +360,29 @@ impl Recorder {
         self.json.clear();
         // serializing plain numeric structs into a Vec cannot fail
         let _ = serde_json::to_writer(&mut self.json, value);
+    }
+
+    /// Attaches a file to the recording (e.g. the configuration as `config.toml`,
+    /// `application/toml`), stamped now; Foxglove and `mcap` list attachments.
+    pub fn attach(
+        &mut self,
+        name: &str,
+        media_type: &str,
+        data: &[u8],
+    ) -> Result<(), RecordingError> {
+        let now = wall_ns();
+        self.writer
+            .attach(&mcap::Attachment {
+                log_time: now,
+                create_time: now,
+                name: name.to_owned(),
+                media_type: media_type.to_owned(),
+                data: std::borrow::Cow::Borrowed(data),
+            })
+            .map_err(|source| RecordingError::Mcap {
+                path: self.path.clone(),
+                source,
+            })
     }
 
     /// Records a raw sample on `raw` and, as CDR, on `imu`.

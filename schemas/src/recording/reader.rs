@@ -6,9 +6,10 @@
 //! order. A file without a summary (cut, or written by a tool that leaves it out) is read
 //! linearly, which is also how a cut file is salvaged.
 
-use super::{ImuTruth, RecordingError};
+use super::{ImuTruth, METADATA_NAME, RecordingError};
 use crate::{FilteredImuSample, RawImuSample};
 use mcap::read::{Options, Summary};
+use std::collections::BTreeMap;
 use std::path::Path;
 
 /// The mti channels of a recording, decoded.
@@ -167,6 +168,7 @@ fn check_crcs(
 /// What to decode from a finished file: its index, the chunks holding wanted channels in file
 /// order, and the wanted channel ids of the chosen device.
 struct Plan {
+    metadata: BTreeMap<String, String>,
     summary: Summary,
     chunks: Vec<mcap::records::ChunkIndex>,
     channels: Vec<(u16, Kind)>,
@@ -230,7 +232,16 @@ impl Plan {
         if channels.is_empty() {
             chunks.clear();
         }
+        let mut metadata = BTreeMap::new();
+        for index in summary
+            .metadata_indexes
+            .iter()
+            .filter(|m| m.name == METADATA_NAME)
+        {
+            metadata.extend(mcap::read::metadata(bytes, index).map_err(mc)?.metadata);
+        }
         Ok(Some(Plan {
+            metadata,
             summary,
             chunks,
             channels,
@@ -329,9 +340,16 @@ pub struct RawStream {
     batches: std::sync::mpsc::Receiver<Result<Vec<RawImuSample>, RecordingError>>,
     device: Option<String>,
     expected: Option<u64>,
+    metadata: BTreeMap<String, String>,
 }
 
 impl RawStream {
+    /// The recording's `mti-shm` metadata (device id, product code, rate, config …; empty for
+    /// a file without a summary).
+    pub fn metadata(&self) -> &BTreeMap<String, String> {
+        &self.metadata
+    }
+
     /// How many `raw` samples the file's statistics say it holds (`None`: no statistics).
     pub fn expected(&self) -> Option<u64> {
         self.expected
@@ -368,9 +386,11 @@ pub fn stream_raw(path: &Path, device: Option<&str>) -> Result<RawStream, Record
             batches: rx,
             device: rec.device,
             expected,
+            metadata: BTreeMap::new(),
         });
     };
     let device = plan.device.clone();
+    let metadata = plan.metadata.clone();
     let expected = plan.summary.stats.as_ref().map(|st| {
         plan.channels
             .iter()
@@ -398,6 +418,7 @@ pub fn stream_raw(path: &Path, device: Option<&str>) -> Result<RawStream, Record
         batches: rx,
         device,
         expected,
+        metadata,
     })
 }
 
@@ -453,7 +474,14 @@ mod tests {
 
     fn write(path: &Path, n: u64) -> Vec<RawImuSample> {
         let cov = ImuCovariance::from_density(5e-4, 8e-4, 100.0);
-        let mut r = Recorder::create(path, "imu0", cov, &BTreeMap::new()).unwrap();
+        let meta = BTreeMap::from([("device_id".to_owned(), "0160 TEST".to_owned())]);
+        let mut r = Recorder::create(path, "imu0", cov, &meta).unwrap();
+        r.attach(
+            "config.toml",
+            "application/toml",
+            b"[driver]\nrate = 100.0\n",
+        )
+        .unwrap();
         let raws: Vec<_> = (0..n)
             .map(|k| RawImuSample {
                 seq: k,
@@ -509,6 +537,11 @@ mod tests {
         let stream = stream_raw(&path, None).unwrap();
         assert_eq!(stream.expected(), Some(6000));
         assert_eq!(stream.device(), Some("imu0"));
+        assert_eq!(stream.metadata()["device_id"], "0160 TEST");
+        assert_eq!(
+            stream.metadata()["mti_shm_version"],
+            env!("CARGO_PKG_VERSION")
+        );
         let mut batches = 0;
         let mut got = Vec::new();
         for b in stream {
