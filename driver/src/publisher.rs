@@ -58,12 +58,7 @@ impl RawPublisher {
 
     /// Subscribers connected now.
     pub fn subscribers(&self) -> usize {
-        use iceoryx2::prelude::PortFactory;
-        self.topic
-            .services
-            .data
-            .dynamic_config()
-            .number_of_subscribers()
+        self.topic.subscribers()
     }
 }
 

@@ -166,7 +166,18 @@ pub struct TopicPublisher<T: Debug + ZeroCopySend + 'static> {
     pub notifier: iceoryx2::port::notifier::Notifier<Ipc>,
     /// Keeps the services open.
     pub services: TopicServices<T>,
+    delivery: Delivery,
+    /// Lossless only: the subscriber count at which a resend gave up (a subscriber that never
+    /// connected); no more resends until the count changes.
+    gave_up_at: std::cell::Cell<Option<usize>>,
 }
+
+/// How long a lossless publisher resends a sample that a subscriber did not get because it has
+/// not connected yet (iceoryx2 connects a subscriber on its first receive, and drops what does
+/// not fit its queue until then).
+const LOSSLESS_CONNECT_WAIT: std::time::Duration = std::time::Duration::from_secs(2);
+/// Pause between such resends.
+const LOSSLESS_RESEND_PAUSE: std::time::Duration = std::time::Duration::from_micros(500);
 
 /// Whether a publisher waits for slow subscribers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -207,26 +218,64 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> TopicPublisher<T> {
             publisher,
             notifier,
             services,
+            delivery,
+            gave_up_at: std::cell::Cell::new(None),
         })
+    }
+
+    /// Subscribers registered on the topic now (connected or not yet).
+    pub fn subscribers(&self) -> usize {
+        use iceoryx2::prelude::PortFactory;
+        self.services.data.dynamic_config().number_of_subscribers()
+    }
+
+    fn send(&self, value: T) -> Result<usize, TransportError> {
+        let slot = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| TransportError::iceoryx("loan sample", &self.services.name, e))?;
+        slot.write_payload(value)
+            .send()
+            .map_err(|e| TransportError::iceoryx("send sample", &self.services.name, e))
+    }
+
+    fn notify(&self) -> Result<(), TransportError> {
+        self.notifier
+            .notify()
+            .map(|_| ())
+            .map_err(|e| TransportError::iceoryx("notify", &self.services.name, e))
     }
 
     /// Writes one sample into a loaned shared-memory slot, sends it and notifies. `fill` may
     /// set the last fields (such as `publish_ns`) right before the send. Returns how many
     /// subscribers received it.
+    ///
+    /// Lossless delivery also covers a subscriber that registered but has not connected yet:
+    /// iceoryx2 queues for it up to its buffer size and then drops, so when fewer subscribers
+    /// got the sample than are registered, it is sent again (after a notification, so the late
+    /// one wakes and connects) until all have it, for up to 2 s. Subscribers that already had
+    /// it see a repeated `seq`, which they discard and count.
     pub fn publish(&self, sample: T, fill: impl FnOnce(&mut T)) -> Result<usize, TransportError> {
         let mut value = sample;
-        let slot = self
-            .publisher
-            .loan_uninit()
-            .map_err(|e| TransportError::iceoryx("loan sample", &self.services.name, e))?;
         fill(&mut value);
-        let slot = slot.write_payload(value);
-        let delivered = slot
-            .send()
-            .map_err(|e| TransportError::iceoryx("send sample", &self.services.name, e))?;
-        self.notifier
-            .notify()
-            .map_err(|e| TransportError::iceoryx("notify", &self.services.name, e))?;
+        let mut delivered = self.send(value)?;
+        if self.delivery == Delivery::Lossless && delivered < self.subscribers() {
+            let registered = self.subscribers();
+            if self.gave_up_at.get() != Some(registered) {
+                let deadline = std::time::Instant::now() + LOSSLESS_CONNECT_WAIT;
+                while delivered < self.subscribers() && std::time::Instant::now() < deadline {
+                    self.notify()?;
+                    std::thread::sleep(LOSSLESS_RESEND_PAUSE);
+                    delivered = self.send(value)?;
+                }
+                if delivered < self.subscribers() {
+                    tracing::warn!(service = %self.services.name, registered, delivered,
+                        "a subscriber does not connect: lossless delivery to it given up");
+                    self.gave_up_at.set(Some(registered));
+                }
+            }
+        }
+        self.notify()?;
         Ok(delivered)
     }
 }

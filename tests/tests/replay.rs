@@ -93,6 +93,46 @@ fn a_replay_at_full_speed_delivers_every_sample_equal_to_offline() -> Result<()>
     Ok(())
 }
 
+/// iceoryx2 connects a subscriber to a new publisher only on its first receive and drops what
+/// does not fit its queue until then. A lossless replay must not lose samples to a consumer that
+/// is slow to wake up: here the filter is stopped (SIGSTOP) while the replay starts, and the
+/// client's subscription is only read a second later.
+#[test]
+fn a_lossless_replay_loses_nothing_to_consumers_that_connect_late() -> Result<()> {
+    let inst = Instance::new("")?;
+    let rec = inst.dir().join("sim.mcap");
+    let n = 3000;
+    record_sim(&inst, &rec, 1000, n, &[])?;
+    let client = inst.client()?;
+    let mut sub = client.subscribe_filtered()?;
+    let filter = inst.spawn("mti-filter", &["--lossless"])?;
+    std::thread::sleep(Duration::from_millis(300)); // the filter subscribes to raw
+    filter.signal(libc::SIGSTOP);
+    let rec_s = rec.display().to_string();
+    let mut driver = inst.spawn(
+        "mti-driver",
+        &["--source", "replay", "--replay", &rec_s, "--speed", "max"],
+    )?;
+    std::thread::sleep(Duration::from_millis(1000)); // far more than a queue's worth published
+    filter.signal(libc::SIGCONT);
+    std::thread::sleep(Duration::from_millis(1000)); // the filter's queue to us fills up too
+    let mut seqs = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while seqs.len() < n as usize && Instant::now() < deadline {
+        if let Some(s) = sub.recv_timeout(Duration::from_millis(200))? {
+            seqs.push(s.seq);
+        }
+    }
+    assert_eq!(driver.wait_exit(Duration::from_secs(10))?, Some(0));
+    assert_eq!(seqs.len(), n as usize, "received {} of {n}", seqs.len());
+    assert!(
+        seqs.iter().enumerate().all(|(k, &q)| q == k as u64),
+        "seq out of order"
+    );
+    assert_eq!(sub.stats().missed, 0);
+    Ok(())
+}
+
 #[test]
 fn cut_and_corrupted_recordings_are_refused_with_the_file_named() -> Result<()> {
     let inst = Instance::new("")?;
