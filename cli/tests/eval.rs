@@ -49,18 +49,17 @@ fn default_parameters_meet_the_evaluation_claims() {
     let (m, o) = (get("mixed", "msharkf"), get("mixed", "oracle"));
     assert!(m.0 < o.0 && m.1 < o.1, "mixed msharkf {m:?} oracle {o:?}");
 
-    // dynamic: within 1.5× of the oracle for both sensors; the lowest of the family on gyr
+    // dynamic: within 1.5× of the oracle and the lowest of the family, for both sensors
     let (m, o) = (get("dynamic", "msharkf"), get("dynamic", "oracle"));
     assert!(
         m.0 <= 1.5 * o.0 && m.1 <= 1.5 * o.1,
         "dynamic msharkf {m:?} oracle {o:?}"
     );
     for a in ["raw", "kf", "shakf", "arkf"] {
+        let other = get("dynamic", a);
         assert!(
-            m.0 < get("dynamic", a).0,
-            "dynamic gyr: msharkf {} vs {a} {}",
-            m.0,
-            get("dynamic", a).0
+            m.0 < other.0 && m.1 < other.1,
+            "dynamic (gyr, acc): msharkf {m:?} vs {a} {other:?}"
         );
     }
 }

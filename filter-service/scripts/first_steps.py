@@ -16,7 +16,11 @@ Conventions the page leaves open, fixed as mti-filter does (docs: mti-filter's f
 - x0 = "first": x = [z, 0], no update with that sample; x0 = number: x = [x0, 0], then one
   plain update (alpha = 1, R0) with the first sample; an axis whose first sample is not finite
   passes its raw value through and starts at its first finite sample;
-- adapt_q: diag(Q^) <- (1 - dq) Q^ + dq (K v)_i^2, clamped to [Q0, q_max_factor * Q0], with
+- adapt_q (msharkf only; shakf has no Q^, as the page's family table says): covariance
+  matching of Q^_aa (mti-filter's replacement for the residual form, see EVALUATION.md):
+  m <- (1 - dq) m + dq v^2 and cm <- (1 - dq) cm + dq c over samples with t <= c1 (both start
+  at R0); Q^_aa <- Q^_aa + q_gain (m - cm) while m > q_trigger cm, else
+  Q^_aa <- q_a + (Q^_aa - q_a)(1 - dq); clamped to [q_a, q_max_factor q_a], with
   dq from b_q and its own count; means: r^ <- (1 - d) r^ + d (z - H x-) alongside R^ (same
   gate), q^ <- (1 - dq) q^ + dq (x^_k - A x^_{k-1}) with A x^_{k-1} = x- - q^.
 - not modelled here (no input reaches them): values beyond `max_abs` count as non-finite, and
@@ -34,10 +38,12 @@ NAN, INF = float("nan"), float("inf")
 BASE = {
     "gyr": dict(r0=0.01, q_a=1e-4, q_b=1e-5, beta=0.5, p0=0.01, x0="first", b=0.9, c0=1.2,
                 c1=4.5, alpha_min=1e-6, r_min_factor=0.1, r_max_factor=10.0, statistic="triad",
-                adapt_q=False, b_q=0.999, q_max_factor=1e4, estimate_means=False),
+                adapt_q=False, b_q=0.999, q_max_factor=1e4, q_trigger=1.5, q_gain=0.1,
+                estimate_means=False),
     "acc": dict(r0=0.04, q_a=4e-4, q_b=2e-5, beta=0.2, p0=0.05, x0="first", b=0.8, c0=1.2,
                 c1=4.5, alpha_min=1e-6, r_min_factor=0.5, r_max_factor=3.0, statistic="triad",
-                adapt_q=False, b_q=0.999, q_max_factor=1e4, estimate_means=False),
+                adapt_q=False, b_q=0.999, q_max_factor=1e4, q_trigger=1.5, q_gain=0.1,
+                estimate_means=False),
 }
 
 # (dt_s, missed, gyr, acc); the first row is the init sample.
@@ -68,7 +74,7 @@ CASES = [
     ("msharkf", "msharkf", {}),
     ("msharkf_axis", "msharkf", dict(statistic="axis")),
     ("msharkf_opts", "msharkf", dict(adapt_q=True, estimate_means=True, b_q=0.7,
-                                      q_max_factor=50.0)),
+                                      q_max_factor=50.0, q_gain=0.5)),
     ("kf_x0", "kf", dict(x0=0.0)),
     ("shakf_opts", "shakf", dict(adapt_q=True, estimate_means=True, b_q=0.7)),
 ]
@@ -101,6 +107,8 @@ class Axis:
         self.qm = [0.0, 0.0]
         self.rm = 0.0
         self.alpha = 1.0
+        self.v2m = p["r0"]  # running means of v^2 and c for adapt_q
+        self.cm = p["r0"]
 
     def y(self):
         return self.x[0] + self.x[1]
@@ -216,11 +224,14 @@ def triad_step(axes, p, z, dt, missed, robust, rmode, flags):
             ax.kq += 1
             bq = p["b_q"]
             dq = (1 - bq) / (1 - bq ** (ax.kq + 1))
-            if p["adapt_q"]:
-                q0 = [p["q_a"], p["q_b"]]
-                for j in range(2):
-                    raw = (1 - dq) * ax.Q[j] + dq * (K[j] * v[i]) ** 2
-                    ax.Q[j] = min(max(raw, q0[j]), p["q_max_factor"] * q0[j])
+            if p["adapt_q"] and rmode == "gated" and t[i] <= p["c1"]:
+                ax.v2m = (1 - dq) * ax.v2m + dq * v[i] ** 2
+                ax.cm = (1 - dq) * ax.cm + dq * c[i]
+                if ax.v2m > p["q_trigger"] * ax.cm:
+                    qa = ax.Q[0] + p["q_gain"] * (ax.v2m - ax.cm)
+                else:
+                    qa = p["q_a"] + (ax.Q[0] - p["q_a"]) * (1 - dq)
+                ax.Q[0] = min(max(qa, p["q_a"]), p["q_max_factor"] * p["q_a"])
             if p["estimate_means"]:
                 if n == 1:
                     phi = min(max(1.0 - p["beta"] * dT, 0.0), 1.0)

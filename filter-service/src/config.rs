@@ -22,6 +22,12 @@ pub struct FilterConfig {
     /// not given keep the accelerometer defaults (not the gyroscope's).
     #[serde(deserialize_with = "acc_over_defaults")]
     pub acc: TriadParams,
+    /// The service waits for `raw` samples by spinning on the queue instead of sleeping on
+    /// the event (lowest latency; costs one busy core). Default false.
+    pub busy_poll: bool,
+    /// With `busy_poll`: spin this long after the last sample, then sleep on the event until
+    /// the next one, µs (0–1000000). 0 (the default) spins without ever sleeping.
+    pub spin_before_sleep_us: u64,
 }
 
 fn gyr_over_defaults<'de, D: serde::Deserializer<'de>>(d: D) -> Result<TriadParams, D::Error> {
@@ -53,6 +59,8 @@ impl Default for FilterConfig {
             algorithm: Algorithm::Msharkf,
             gyr: TriadParams::mti10_gyr(),
             acc: TriadParams::mti10_acc(),
+            busy_poll: false,
+            spin_before_sleep_us: 0,
         }
     }
 }
@@ -62,7 +70,14 @@ impl FilterConfig {
     /// `origin` is the file name (or `command line`) the values came from.
     pub fn validate(&self, origin: &str) -> Result<(), ConfigError> {
         self.gyr.validate(origin, "filter.gyr")?;
-        self.acc.validate(origin, "filter.acc")
+        self.acc.validate(origin, "filter.acc")?;
+        check_range(
+            origin,
+            "filter.spin_before_sleep_us",
+            self.spin_before_sleep_us,
+            0,
+            1_000_000,
+        )
     }
 }
 
@@ -190,12 +205,24 @@ pub struct TriadParams {
     /// sustained manoeuvre lifts it within a few samples (see EVALUATION.md). Outlier gating
     /// of R̂ (t ≤ c1) stays per sample.
     pub statistic_memory: f64,
-    /// Adapt Q̂ from the residual K v (shakf, msharkf only). Default false.
+    /// Adapt Q̂ of the signal state (msharkf only) by covariance matching: when the running
+    /// mean of v² exceeds `q_trigger` times that of the predicted c = H P⁻ Hᵀ + R̂, q̂_a grows
+    /// by `q_gain` times the excess; otherwise it decays back towards q_a with b_q. Default
+    /// false for gyr, true for acc (see EVALUATION.md: the residual form of docs/msharkf.md
+    /// has every Q as a fixed point, drifts at rest, and is not used).
     pub adapt_q: bool,
-    /// Forgetting factor b_q of the Q̂ estimate (and of q̂), 0 ≤ b_q < 1. Default 0.999.
+    /// Forgetting factor b_q of the Q̂ estimate's running means (and of q̂), 0 ≤ b_q < 1.
+    /// Default 0.999 for gyr, 0.99 (a 1 s memory at 100 Hz) for acc.
     pub b_q: f64,
-    /// Upper clamp of Q̂ as a multiple of Q0 (per state), dimensionless, ≥ 1. Default 1e4.
+    /// Upper clamp of Q̂ as a multiple of Q0 (per state), dimensionless, ≥ 1. Default 1e4
+    /// for gyr, 1e10 for acc (Q0 from the rate random walk is tiny next to a vibration).
     pub q_max_factor: f64,
+    /// Ratio of the running mean of v² to that of c above which Q̂ grows, dimensionless,
+    /// ≥ 1. Default 1.5 (on pure noise the ratio's 1 s mean stays within about 1 ± 0.15).
+    pub q_trigger: f64,
+    /// Fraction of the innovation-variance excess added to q̂_a per sample, dimensionless,
+    /// 0 < g ≤ 1. Default 0.1.
+    pub q_gain: f64,
     /// Estimate the noise means q̂ and r̂ (shakf, msharkf only). Default false: they leak the
     /// sensor bias into r̂.
     pub estimate_means: bool,
@@ -206,7 +233,7 @@ const B_MAX: f64 = 1.0 - 1e-9;
 
 impl TriadParams {
     /// MTi-10-like gyroscope defaults: N = 0.03 °/s/√Hz, B = 18 °/h, τ_c = 60 s,
-    /// K = 3e-6 rad/s/√s (the simulator's levels).
+    /// K = 3e-6 rad/s/√s (the simulator's levels); Q̂ not adapted.
     pub fn mti10_gyr() -> Self {
         Self::with_figures(
             0.03_f64.to_radians(),
@@ -217,11 +244,15 @@ impl TriadParams {
     }
 
     /// MTi-10-like accelerometer defaults: N = 80 µg/√Hz, B = 40 µg, τ_c = 60 s,
-    /// K = 2e-5 m/s²/√s (the simulator's levels).
+    /// K = 2e-5 m/s²/√s (the simulator's levels); Q̂ adapted by covariance matching.
     pub fn mti10_acc() -> Self {
         const G: f64 = 9.80665;
         let mut p = Self::with_figures(80e-6 * G, 40e-6 * G, 60.0, 2.0e-5);
         p.max_abs = 1000.0;
+        // rotor vibration is signal that a random-walk model cannot predict: let Q̂ follow it
+        p.adapt_q = true;
+        p.b_q = 0.99;
+        p.q_max_factor = 1e10;
         p
     }
 
@@ -256,6 +287,8 @@ impl TriadParams {
             adapt_q: false,
             b_q: 0.999,
             q_max_factor: 1e4,
+            q_trigger: 1.5,
+            q_gain: 0.1,
             estimate_means: false,
         }
     }
@@ -295,7 +328,9 @@ impl TriadParams {
         chk("r_min_factor", self.r_min_factor, 1e-12, 1.0)?;
         chk("r_max_factor", self.r_max_factor, 1.0, 1e12)?;
         chk("b_q", self.b_q, 0.0, B_MAX)?;
-        chk("q_max_factor", self.q_max_factor, 1.0, 1e12)
+        chk("q_max_factor", self.q_max_factor, 1.0, 1e12)?;
+        chk("q_trigger", self.q_trigger, 1.0, 1e3)?;
+        chk("q_gain", self.q_gain, 1e-6, 1.0)
     }
 }
 

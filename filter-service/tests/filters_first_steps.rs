@@ -56,6 +56,7 @@ fn config(alg: &str, overrides: &[&str]) -> FilterConfig {
         algorithm: alg.parse().expect("algorithm"),
         gyr: base([0.01, 1e-4, 1e-5, 0.5, 0.01, 0.9, 0.1, 10.0]),
         acc: base([0.04, 4e-4, 2e-5, 0.2, 0.05, 0.8, 0.5, 3.0]),
+        ..FilterConfig::default()
     };
     for o in overrides {
         let (k, v) = o.split_once('=').expect("key=value");
@@ -72,6 +73,7 @@ fn config(alg: &str, overrides: &[&str]) -> FilterConfig {
                 "estimate_means" => t.estimate_means = v == "True",
                 "b_q" => t.b_q = v.parse().expect("b_q"),
                 "q_max_factor" => t.q_max_factor = v.parse().expect("q_max_factor"),
+                "q_gain" => t.q_gain = v.parse().expect("q_gain"),
                 "x0" => t.x0 = InitialState::Value(v.parse().expect("x0")),
                 _ => panic!("unknown override {k}"),
             }

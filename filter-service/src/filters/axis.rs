@@ -37,6 +37,10 @@ pub(crate) struct Axis {
     pub live: bool,
     /// The last α applied (1 when no update ran).
     pub alpha: f64,
+    /// Running mean of v² for the covariance-matching Q̂, u².
+    pub v2_mean: f64,
+    /// Running mean of the predicted innovation variance c for the same, u².
+    pub c_mean: f64,
 }
 
 impl Axis {
@@ -52,6 +56,8 @@ impl Axis {
         r_mean: 0.0,
         live: false,
         alpha: 1.0,
+        v2_mean: 0.0,
+        c_mean: 0.0,
     };
 
     /// A fresh axis at state `x0` with covariance p0·I and the prior noise figures.
@@ -67,6 +73,8 @@ impl Axis {
             r_mean: 0.0,
             live: true,
             alpha: 1.0,
+            v2_mean: r0,
+            c_mean: r0,
         }
     }
 

@@ -252,10 +252,16 @@ impl Core {
         let r = [0, 1, 2, 3, 4, 5].map(|i| axes[i].r);
         let kv = update6(axes, &meas, &alpha, &r, &v, &s);
         if self.mode.noise != NoiseMode::Fixed {
+            let matching = self.mode.noise == NoiseMode::Gated;
             for i in 0..6 {
                 let p = &params[i / 3];
                 if meas[i] && (p.adapt_q || p.estimate_means) {
-                    adapt_q(&mut axes[i], p, kv[i]);
+                    adapt_q(
+                        &mut axes[i],
+                        p,
+                        kv[i],
+                        matching.then_some((v[i] * v[i], c[i], within_c1[i])),
+                    );
                 }
             }
         }
@@ -306,14 +312,29 @@ fn update6(
     kv
 }
 
-/// The optional Q̂ and q̂ estimates after an update with residual `kv` = K v.
+/// The optional Q̂ and q̂ estimates after an update with residual `kv` = K v. `matching`
+/// (msharkf only: the sample's v², its predicted c = H P⁻ Hᵀ + R̂ and whether t ≤ c1) drives
+/// Q̂_aa by covariance matching: running means of v² and c (weight d_q); while mean v² exceeds
+/// `q_trigger` times mean c, the signal moves more than the model says and Q̂_aa grows by
+/// `q_gain` times the excess; otherwise it decays towards Q0 with (1 − d_q). Samples beyond c1
+/// (outliers) do not feed it. Unlike the residual form K v vᵀ Kᵀ, for which every Q̂ is a fixed
+/// point (it drifts at rest), this has one: Q0 when the model fits.
 #[inline]
-fn adapt_q(ax: &mut Axis, p: &TriadResolved, kv: [f64; 2]) {
+fn adapt_q(ax: &mut Axis, p: &TriadResolved, kv: [f64; 2], matching: Option<(f64, f64, bool)>) {
     let dq = ax.next_dq(p.b_q);
-    if p.adapt_q {
-        let qa = (1.0 - dq) * ax.q[0] + dq * kv[0] * kv[0];
-        let qb = (1.0 - dq) * ax.q[1] + dq * kv[1] * kv[1];
-        ax.q = [qa.max(p.q_a).min(p.q_a_max), qb.max(p.q_b).min(p.q_b_max)];
+    if let Some((v2, c, within)) = matching
+        && p.adapt_q
+        && within
+    {
+        ax.v2_mean = (1.0 - dq) * ax.v2_mean + dq * v2;
+        ax.c_mean = (1.0 - dq) * ax.c_mean + dq * c;
+        let qa = if ax.v2_mean > p.q_trigger * ax.c_mean {
+            ax.q[0] + p.q_gain * (ax.v2_mean - ax.c_mean)
+        } else {
+            p.q_a + (ax.q[0] - p.q_a) * (1.0 - dq)
+        };
+        // max/min also map a NaN to the bound
+        ax.q[0] = qa.max(p.q_a).min(p.q_a_max);
     }
     if p.estimate_means {
         // q̂ ← (1 − d)q̂ + d(x̂_k − A x̂_{k−1}) with x̂_k − A x̂_{k−1} = K v + q̂.

@@ -54,6 +54,10 @@ pub struct TriadResolved {
     pub q_a_max: f64,
     /// Upper clamp of Q̂_bb, u².
     pub q_b_max: f64,
+    /// Ratio of mean v² to mean c above which Q̂_aa grows, dimensionless.
+    pub q_trigger: f64,
+    /// Fraction of the innovation-variance excess added to Q̂_aa per sample, dimensionless.
+    pub q_gain: f64,
     /// Whether the noise means q̂, r̂ are estimated (shakf, msharkf).
     pub estimate_means: bool,
 }
@@ -94,6 +98,8 @@ impl TriadResolved {
             b_q: p.b_q,
             q_a_max: p.q_max_factor * q_a,
             q_b_max: p.q_max_factor * q_b,
+            q_trigger: p.q_trigger,
+            q_gain: p.q_gain,
             estimate_means: p.estimate_means,
         }
     }
