@@ -1,6 +1,9 @@
 //! The serial path end to end: `mti-driver emulate` on a pseudo-terminal, `mti-driver
-//! --source serial` on its slave, a client on `mti/imu0/raw`. Each test runs 8–12 s (the
-//! issue's 60 s soak is `SERIAL_SOAK_S=60 cargo test -p mti-tests --test serial_emulator`).
+//! --source serial` on its slave, a client on `mti/imu0/raw`. The no-loss-and-stamps tests
+//! run the issue's acceptance: the estimator's settle time (four beat periods of the
+//! converter's timer against the sample clock plus 10 s: 46–156 s), then 60 s measured, so
+//! 70–221 s each. `SERIAL_SOAK_S=600` measures longer; a value under 60 is a quick check,
+//! not the acceptance. The other tests run 5–11 s.
 
 use anyhow::{Context, Result};
 use mti_schemas::RawImuSample;
@@ -110,11 +113,13 @@ fn logged(log: &str, key: &str) -> Option<u64> {
     })
 }
 
-fn soak_s(default: f64) -> f64 {
+/// Seconds measured after the estimator settled: `SERIAL_SOAK_S`, else the acceptance's 60 s.
+fn soak_s() -> f64 {
     std::env::var("SERIAL_SOAK_S")
         .ok()
         .and_then(|s| s.parse().ok())
-        .unwrap_or(default)
+        .filter(|s: &f64| *s > 0.0)
+        .unwrap_or(60.0)
 }
 
 fn percentile(mut v: Vec<f64>, p: f64) -> f64 {
@@ -124,19 +129,23 @@ fn percentile(mut v: Vec<f64>, p: f64) -> f64 {
         .unwrap_or(f64::NAN)
 }
 
-/// No loss at `rate`, and the stamp errors against the true sample instants with `burst_ms`
-/// converter bursts: p99 under `limit_ns`.
-fn no_loss_and_stamps(rate: u32, burst_ms: u32, limit_ns: f64) -> Result<()> {
+/// No loss at `rate` over the whole run, and the stamp errors against the true sample
+/// instants with `burst_ms` converter bursts: p99 under `limit_ns` over the [`soak_s`] seconds
+/// after `settle_s`.
+fn no_loss_and_stamps(rate: u32, burst_ms: u32, settle_s: f64, limit_ns: f64) -> Result<()> {
     let rate_s = rate.to_string();
     let burst_s = burst_ms.to_string();
+    // Startup (emulator, handshake) takes a few seconds before the first sample; the settle
+    // time counts from the first sample.
+    let secs = settle_s + soak_s() + 5.0;
     let r = run(
         &["--baud", "921600", "--burst-ms", &burst_s, "--rate", "100"],
         &["--baud", "921600", "--rate", &rate_s],
-        soak_s(10.0),
+        secs,
     )?;
     let s = &r.samples;
     anyhow::ensure!(
-        s.len() as f64 > 0.6 * soak_s(10.0) * f64::from(rate),
+        s.len() as f64 > 0.9 * (settle_s + soak_s()) * f64::from(rate),
         "only {} samples at {rate} Hz; driver log:\n{}",
         s.len(),
         r.driver_log
@@ -170,18 +179,27 @@ fn no_loss_and_stamps(rate: u32, burst_ms: u32, limit_ns: f64) -> Result<()> {
         s.len(),
         "frames sent vs samples received"
     );
-    // Stamp error once the estimator settled (after 5 s).
+    // Stamp error once the estimator settled.
     let t0 = s[0].recv_ns;
+    let settled = t0 + (settle_s * 1e9) as u64;
     let mut errs = Vec::new();
-    for x in s.iter().filter(|x| x.recv_ns > t0 + 5_000_000_000) {
+    for x in s.iter().filter(|x| x.recv_ns > settled) {
         let truth = by_stf
             .get(&(x.sample_time_fine as u32))
             .context("a sample the emulator did not send")?;
         assert_eq!(truth.pc, x.packet_counter as u16);
         errs.push((x.stamp_ns as f64 - truth.t_ns as f64).abs());
     }
+    let measured_s = s
+        .last()
+        .map_or(0.0, |x| x.recv_ns.saturating_sub(settled) as f64 / 1e9);
+    anyhow::ensure!(
+        measured_s >= soak_s() - 1.0,
+        "only {measured_s:.1} s measured after settling at {rate} Hz"
+    );
     let p50 = percentile(errs.clone(), 0.5);
     let p99 = percentile(errs.clone(), 0.99);
+    let measured = errs.len();
     let max = percentile(errs, 1.0);
     let delay: Vec<f64> = s
         .iter()
@@ -191,9 +209,10 @@ fn no_loss_and_stamps(rate: u32, burst_ms: u32, limit_ns: f64) -> Result<()> {
         })
         .collect();
     eprintln!(
-        "{rate} Hz, {burst_ms} ms bursts: {} samples, |stamp − truth| p50 {:.1} µs p99 {:.1} µs max {:.1} µs; \
-         arrival delay p50 {:.0} µs max {:.0} µs",
+        "{rate} Hz, {burst_ms} ms bursts: {} samples, {} measured over {measured_s:.0} s after {settle_s:.0} s: \
+         |stamp − truth| p50 {:.1} µs p99 {:.1} µs max {:.1} µs; arrival delay p50 {:.0} µs max {:.0} µs",
         s.len(),
+        measured,
         p50 / 1e3,
         p99 / 1e3,
         max / 1e3,
@@ -204,42 +223,60 @@ fn no_loss_and_stamps(rate: u32, burst_ms: u32, limit_ns: f64) -> Result<()> {
     Ok(())
 }
 
-/// With a free-running 16 ms latency timer the smallest arrival delay a sample can see in a
-/// window is up to gcd(16 ms, sample period) (2 ms at 100 Hz, 0.5 ms at 400 Hz, 1 ms at
-/// 1000 Hz) and only sweeps down to 0 as the converter's and the device's crystals drift
-/// apart (55 ppm here: a full sweep takes 36 s at 100 Hz). A lower-envelope estimator sits
-/// that far above the truth until then, so the bound here is that beat plus 0.2 ms.
-fn beat_bound_ns(rate: u32) -> f64 {
+/// The emulator's converter: a 16 ms latency timer on a crystal 35 ppm slow, against a device
+/// clock 20 ppm fast (`driver/src/emulator`).
+const TIMER_NS: u64 = 16_000_000;
+const RELATIVE_DRIFT: f64 = 55e-6;
+
+/// Beat period of the converter's timer against the sample period at `rate`, s: the
+/// smallest arrival delay in a window is up to gcd(16 ms, sample period) (2 ms at 100 Hz,
+/// 0.5 ms at 400 Hz, 1 ms at 1000 Hz) and sweeps down to the transport floor once per
+/// `gcd / relative drift` (36 s, 9 s, 18 s).
+fn beat_s(rate: u32) -> f64 {
     let gcd = |mut a: u64, mut b: u64| {
         while b != 0 {
             (a, b) = (b, a % b);
         }
         a
     };
-    gcd(16_000_000, 1_000_000_000 / u64::from(rate)) as f64 + 200_000.0
+    gcd(TIMER_NS, 1_000_000_000 / u64::from(rate)) as f64 / 1e9 / RELATIVE_DRIFT
+}
+
+/// When the stamp estimator has settled with 16 ms bursts at `rate`, s after the first
+/// sample: its line is a chord between tight window minima in the first and the last third
+/// of its memory (`driver/src/source/clock.rs`), right once a third of the elapsed time
+/// spans a beat period, so three beat periods; one more in case a scheduling delay spoiled
+/// one beat's bottom (seen on a loaded machine at 400 Hz), plus 10 s for the first windows.
+/// 156 s at 100 Hz, 46 s at 400 Hz, 83 s at 1000 Hz.
+fn burst_settle_s(rate: u32) -> f64 {
+    4.0 * beat_s(rate) + 10.0
+}
+
+/// The issue's acceptance: p99 of `|stamp − true sample instant|` under 100 µs.
+const STAMP_P99_NS: f64 = 100_000.0;
+
+#[test]
+fn no_loss_and_stamps_within_100_us_at_100_hz_in_16_ms_bursts() -> Result<()> {
+    no_loss_and_stamps(100, 16, burst_settle_s(100), STAMP_P99_NS)
 }
 
 #[test]
-fn no_loss_and_bounded_stamps_at_100_hz_in_16_ms_bursts() -> Result<()> {
-    no_loss_and_stamps(100, 16, beat_bound_ns(100))
+fn no_loss_and_stamps_within_100_us_at_400_hz_in_16_ms_bursts() -> Result<()> {
+    no_loss_and_stamps(400, 16, burst_settle_s(400), STAMP_P99_NS)
 }
 
 #[test]
-fn no_loss_and_bounded_stamps_at_400_hz_in_16_ms_bursts() -> Result<()> {
-    no_loss_and_stamps(400, 16, beat_bound_ns(400))
+fn no_loss_and_stamps_within_100_us_at_1000_hz_in_16_ms_bursts() -> Result<()> {
+    no_loss_and_stamps(1000, 16, burst_settle_s(1000), STAMP_P99_NS)
 }
 
-#[test]
-fn no_loss_and_bounded_stamps_at_1000_hz_in_16_ms_bursts() -> Result<()> {
-    no_loss_and_stamps(1000, 16, beat_bound_ns(1000))
-}
-
-/// Without a converter the error is the smallest pty + scheduler latency, a bias no
-/// estimator can see from the host: 70–100 µs p99 measured on 2 loaded cores, so the bound
-/// leaves margin against CI load.
+/// Without a converter every 1 s window holds a tight minimum, so the estimator settles in a
+/// few windows; the error is then the smallest pty + scheduler latency, a bias no estimator
+/// can see from the host (35–75 µs p99 measured with two to four serial tests at once on 2
+/// cores loaded by other work; the bound leaves margin against CI load).
 #[test]
 fn stamps_within_150_us_without_bursts() -> Result<()> {
-    no_loss_and_stamps(400, 0, 150_000.0)
+    no_loss_and_stamps(400, 0, 5.0, 150_000.0)
 }
 
 #[test]

@@ -4,9 +4,10 @@
 //!
 //! The converter model is an FTDI-like chip: received bytes collect in its buffer; it sends
 //! a USB packet as soon as `packet` bytes are in it (0: never for size) and, on its latency
-//! timer, everything it holds. The timer runs free on the converter's own crystal
-//! (`period × (1 + drift)`, random phase), so its beat against the device's sample clock
-//! slides the way a real one does.
+//! timer, everything it holds. The timer runs free on the converter's own crystal (random
+//! phase; a clock error `drift` makes each period last `period / (1 + drift)` of true time,
+//! the same convention as the device's clock: negative is slow), so its beat against the
+//! device's sample clock slides the way a real one does.
 
 use std::collections::VecDeque;
 
@@ -19,7 +20,8 @@ pub struct Burst {
     pub phase_ns: u64,
     /// Bytes that make a full USB packet and go at once (0: only the timer sends).
     pub packet: usize,
-    /// The converter's clock error, relative (e.g. −35e-6).
+    /// The converter's clock error, relative: positive runs fast, negative slow (e.g. −35e-6:
+    /// each timer period lasts 35 ppm longer than `period_ns` of true time).
     pub drift: f64,
 }
 
@@ -69,7 +71,7 @@ impl LinkModel {
     }
 
     fn tick_ns(b: &Burst, tick: u64) -> u64 {
-        b.phase_ns + (tick as f64 * b.period_ns * (1.0 + b.drift)) as u64
+        b.phase_ns + (tick as f64 * b.period_ns / (1.0 + b.drift)) as u64
     }
 
     /// The next instant (ns) at which [`take_due`](Self::take_due) may deliver something.
@@ -158,5 +160,17 @@ mod tests {
         l.push(0, vec![7; 10]);
         assert_eq!(l.take_due(100_000).len(), 8); // a full packet goes at once
         assert_eq!(l.take_due(5_000_000).len(), 2); // the rest on the timer
+
+        // A converter clock 1000 ppm slow: its ticks come 1000 ppm late (16.016 ms apart).
+        let slow = Burst {
+            drift: -1e-3,
+            ..burst
+        };
+        let t = |k| LinkModel::tick_ns(&slow, k);
+        assert!(
+            (t(1000) - t(0)).abs_diff(16_016_016_016) < 2,
+            "{}",
+            t(1000) - t(0)
+        );
     }
 }
