@@ -1,5 +1,6 @@
 //! `mti`: the operator's tool for mti-shm.
 
+mod allan;
 mod cmd;
 mod common;
 mod eval;
@@ -29,6 +30,8 @@ enum Command {
     Eval(cmd::eval::EvalArgs),
     /// Record the live topics (and imu) into an MCAP file.
     Record(cmd::record::RecordArgs),
+    /// Allan deviation of a static recording: noise terms per axis, plot, filter config.
+    Allan(cmd::allan::AllanArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -40,6 +43,7 @@ fn main() -> std::process::ExitCode {
         Command::Hz(a) => cmd::hz::run(&cli.common, a),
         Command::Eval(a) => cmd::eval::run(&cli.common, a),
         Command::Record(a) => cmd::record::run(&cli.common, a),
+        Command::Allan(a) => cmd::allan::run(&cli.common, a),
     };
     mti_schemas::logging::exit_code("mti", result)
 }

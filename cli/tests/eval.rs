@@ -23,6 +23,8 @@ fn default_parameters_meet_the_evaluation_claims() {
     );
     // (scenario, algorithm) → (gyr mean RMSE rad/s, acc mean RMSE m/s²)
     let mut r: HashMap<(String, String), (f64, f64)> = HashMap::new();
+    // static: algorithm → the six axes' (adev at τ = 1 s, B)
+    let mut allan: HashMap<String, Vec<(f64, f64)>> = HashMap::new();
     for line in String::from_utf8(out.stdout).expect("utf-8").lines() {
         let v: Value = serde_json::from_str(line).expect("json line");
         assert!(
@@ -33,6 +35,25 @@ fn default_parameters_meet_the_evaluation_claims() {
             v["scenario"].as_str().unwrap_or("").to_owned(),
             v["algorithm"].as_str().unwrap_or("").to_owned(),
         );
+        if key.0 == "static" {
+            let axes = v["allan"].as_array().expect("static line has allan terms");
+            assert_eq!(axes.len(), 6, "{line}");
+            let terms = axes
+                .iter()
+                .map(|a| {
+                    for k in ["sensor", "axis", "N", "B", "B_tau_s", "K", "adev_1s"] {
+                        assert!(a.get(k).is_some(), "allan axis lacks {k}: {a}");
+                    }
+                    (
+                        a["adev_1s"].as_f64().expect("adev_1s"),
+                        a["B"].as_f64().expect("B"),
+                    )
+                })
+                .collect();
+            allan.insert(key.1.clone(), terms);
+        } else {
+            assert!(v.get("allan").is_none(), "{line}");
+        }
         r.insert(key, (mean(&v["rmse"]["gyr"]), mean(&v["rmse"]["acc"])));
     }
     assert_eq!(r.len(), 18, "3 scenarios × 6 algorithms");
@@ -44,6 +65,23 @@ fn default_parameters_meet_the_evaluation_claims() {
         m.0 <= raw.0 / 10.0 && m.1 <= raw.1 / 10.0,
         "static msharkf {m:?} raw {raw:?}"
     );
+
+    // static, issue 6 acceptance 3: msharkf's Allan deviation at τ = 1 s at most 1/10 of raw
+    // and its B no worse than raw, on every axis
+    assert_eq!(
+        allan.len(),
+        6,
+        "every algorithm of the static scenario has allan terms"
+    );
+    for (i, (m, raw)) in allan["msharkf"].iter().zip(&allan["raw"]).enumerate() {
+        assert!(
+            m.0 <= raw.0 / 10.0,
+            "axis {i}: adev(1 s) msharkf {} raw {}",
+            m.0,
+            raw.0
+        );
+        assert!(m.1 <= raw.1, "axis {i}: B msharkf {} raw {}", m.1, raw.1);
+    }
 
     // mixed: below the hindsight oracle for both sensors
     let (m, o) = (get("mixed", "msharkf"), get("mixed", "oracle"));

@@ -116,8 +116,19 @@ fn white_noise_and_rate_random_walk_recover_n() {
     assert!(mean_n < 0.02, "mean |error| of N {mean_n}");
 }
 
+/// The whole-curve variance model (the default) against the local +½ fit it replaced: on these
+/// ten records 13.8 % against 22.4 % mean |error| of K. Over 200 independent records
+/// (`cargo run --release -p mti-filter --example allan_kstudy -- 2000 200`) the model gives
+/// 11.6 % (gyroscope levels 16.9 %, accelerometer 6.3 %): the 12 % target is met on average
+/// only by a hair, and not on these seeds, hence the test below stays ignored.
 #[test]
-#[ignore = "K estimator not yet within 12 % (measured 22 % mean |error|); issue 6"]
+fn variance_model_improves_k_over_the_slope_fit() {
+    let (_, mean_k) = report(white_rrw_results());
+    assert!(mean_k < 0.15, "mean |error| of K {mean_k}");
+}
+
+#[test]
+#[ignore = "K within 12 % not met on these seeds: 13.8 % mean |error| (11.6 % over 200 other records); issue 6"]
 fn white_noise_and_rate_random_walk_recover_k() {
     let (_, mean_k) = report(white_rrw_results());
     assert!(mean_k < 0.12, "mean |error| of K {mean_k}");

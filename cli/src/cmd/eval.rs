@@ -2,7 +2,7 @@
 //! the simulator's truth.
 
 use crate::common::Common;
-use crate::eval::{self, Scenario, metrics, oracle};
+use crate::eval::{self, Scenario, allan, metrics, oracle};
 use anyhow::Result;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -61,6 +61,10 @@ struct EvalLine {
     /// The oracle's hindsight q_a per sensor (oracle only).
     #[serde(skip_serializing_if = "Option::is_none")]
     oracle_q: Option<[f64; 2]>,
+    /// Static scenario only: the Allan terms of the output per axis (N, B, B_tau_s, K,
+    /// adev_1s; SI units).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    allan: Option<Vec<allan::AxisTerms>>,
 }
 
 fn scaled(noise: &mti_driver::sim::NoiseConfig, k: f64) -> mti_driver::sim::NoiseConfig {
@@ -120,6 +124,7 @@ pub fn run(common: &Common, args: EvalArgs) -> Result<()> {
         bar.set_position(start + 20);
         let mut push = |name: &'static str, out: &[[f64; 6]], q: Option<[f64; 2]>| {
             let r = metrics::rmse(out, &rec.truth);
+            let terms = (sc == Scenario::Static).then(|| allan::terms(out, rec.rate_hz));
             lines.push(EvalLine {
                 scenario: sc.name(),
                 algorithm: name,
@@ -129,6 +134,7 @@ pub fn run(common: &Common, args: EvalArgs) -> Result<()> {
                 },
                 lag_ms: metrics::lag(out, &rec.truth, rec.rate_hz),
                 oracle_q: q,
+                allan: terms,
             });
         };
         for a in algorithms {
@@ -148,8 +154,50 @@ pub fn run(common: &Common, args: EvalArgs) -> Result<()> {
         }
     } else {
         print_tables(&lines);
+        print_allan_table(&lines);
     }
     Ok(())
+}
+
+/// The static scenario's Allan table (the paper's Table 1): per axis the Allan deviation at
+/// τ = 1 s (for the raw stream's white noise it is N; a filtered stream has no slope −½
+/// region to read N from, `--json` still gives the analysis' N) and B.
+fn print_allan_table(lines: &[EvalLine]) {
+    use mti_filter::allan::units;
+    let rows: Vec<(&str, &Vec<allan::AxisTerms>)> = lines
+        .iter()
+        .filter_map(|l| Some((l.algorithm, l.allan.as_ref()?)))
+        .collect();
+    if rows.is_empty() {
+        return;
+    }
+    println!(
+        "\nstatic: Allan deviation per axis x y z (IEEE Std 952): σ(1 s) (= N for white noise) and B = min σ/0.664"
+    );
+    println!(
+        "{:<9} {:>26} {:>26} {:>26} {:>26}",
+        "algorithm", "gyr σ(1 s) (°/√h)", "gyr B (°/h)", "acc σ(1 s) (µg/√Hz)", "acc B (µg)"
+    );
+    for (name, t) in rows {
+        let col = |r: std::ops::Range<usize>, b: bool, conv: fn(f64) -> f64| {
+            t[r].iter()
+                .map(|a| {
+                    let v = if b { a.b } else { a.adev_1s };
+                    v.map_or("-".to_owned(), |x| format!("{:.3}", conv(x)))
+                })
+                .map(|s| format!("{s:>8}"))
+                .collect::<Vec<_>>()
+                .join(" ")
+        };
+        println!(
+            "{:<9} {:>26} {:>26} {:>26} {:>26}",
+            name,
+            col(0..3, false, units::arw_to_deg_per_rt_h),
+            col(0..3, true, units::rad_s_to_deg_per_h),
+            col(3..6, false, units::vrw_to_ug_per_rt_hz),
+            col(3..6, true, units::m_s2_to_ug),
+        );
+    }
 }
 
 fn print_tables(lines: &[EvalLine]) {

@@ -1,5 +1,6 @@
 //! The `mti` subcommands, one module each.
 
+pub mod allan;
 pub mod echo;
 pub mod eval;
 pub mod hz;

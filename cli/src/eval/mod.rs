@@ -4,6 +4,7 @@
 //! through [`FilterBank`], the code path of the service. Truth for scoring is the physical
 //! signal plus the constant turn-on bias (`docs/msharkf.md` §Scoring).
 
+pub mod allan;
 pub mod metrics;
 pub mod oracle;
 

@@ -148,22 +148,7 @@ impl Phase {
         }
         let p = &self.theta;
         let n = p.len() - 2 * m;
-        let (a, b, c) = (&p[..n], &p[m..m + n], &p[2 * m..2 * m + n]);
-        // four independent accumulators so that the adds pipeline
-        let mut acc = [0.0f64; 4];
-        let chunks = n / 4;
-        for j in 0..chunks {
-            for (l, s) in acc.iter_mut().enumerate() {
-                let i = 4 * j + l;
-                let d = c[i] - 2.0 * b[i] + a[i];
-                *s += d * d;
-            }
-        }
-        let mut sum = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-        for i in 4 * chunks..n {
-            let d = c[i] - 2.0 * b[i] + a[i];
-            sum += d * d;
-        }
+        let sum = second_difference_energy(&p[..n], &p[m..m + n], &p[2 * m..2 * m + n]);
         let mf = m as f64;
         Some(sum / (2.0 * n as f64 * mf * mf))
     }
@@ -172,6 +157,29 @@ impl Phase {
     pub fn oadev(&self, m: usize) -> Option<f64> {
         self.oavar(m).map(f64::sqrt)
     }
+}
+
+/// Σ (c_i − 2 b_i + a_i)² over three equally long slices, the inner loop of every τ, in eight
+/// independent lanes that the compiler keeps in SIMD registers (no bounds checks: fixed-size
+/// chunks).
+fn second_difference_energy(a: &[f64], b: &[f64], c: &[f64]) -> f64 {
+    const L: usize = 8;
+    let mut acc = [0.0f64; L];
+    let (ac, ar) = a.as_chunks::<L>();
+    let (bc, br) = b.as_chunks::<L>();
+    let (cc, cr) = c.as_chunks::<L>();
+    for ((x, y), z) in ac.iter().zip(bc).zip(cc) {
+        for l in 0..L {
+            let d = z[l] - 2.0 * y[l] + x[l];
+            acc[l] += d * d;
+        }
+    }
+    let mut sum = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
+    for ((x, y), z) in ar.iter().zip(br).zip(cr) {
+        let d = z - 2.0 * y + x;
+        sum += d * d;
+    }
+    sum
 }
 
 fn compensated_sum(it: impl Iterator<Item = f64>) -> f64 {
@@ -439,6 +447,53 @@ pub fn analyse_curve(curve: AllanCurve, options: &AllanOptions) -> Result<AxisAl
         samples: curve.samples,
         rate_hz: curve.rate_hz,
     })
+}
+
+/// [`analyse_axis`] of several axes sampled at the same `fs` Hz (e.g. gyr x, y, z, acc x, y,
+/// z), the axes spread over up to `threads` threads (0: the machine's cores). Results in
+/// the order of `axes`.
+pub fn analyse_axes(
+    axes: &[&[f64]],
+    fs: f64,
+    options: &AllanOptions,
+    threads: usize,
+) -> Vec<Result<AxisAllan, AllanError>> {
+    let threads = if threads == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        threads
+    }
+    .clamp(1, axes.len().max(1));
+    if threads == 1 {
+        return axes.iter().map(|y| analyse_axis(y, fs, options)).collect();
+    }
+    let mut out: Vec<Option<Result<AxisAllan, AllanError>>> = vec![None; axes.len()];
+    std::thread::scope(|s| {
+        let handles: Vec<_> = (0..threads)
+            .map(|t| {
+                s.spawn(move || {
+                    (t..axes.len())
+                        .step_by(threads)
+                        .map(|i| (i, analyse_axis(axes[i], fs, options)))
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        for h in handles {
+            // a panic in a worker is a bug: re-raise it here
+            match h.join() {
+                Ok(v) => {
+                    for (i, r) in v {
+                        out[i] = Some(r);
+                    }
+                }
+                Err(e) => std::panic::resume_unwind(e),
+            }
+        }
+    });
+    out.into_iter()
+        .map(|r| r.unwrap_or(Err(AllanError::Empty)))
+        .collect()
 }
 
 /// The naive O(N·m) overlapping Allan deviation (averages of m samples, differences of
