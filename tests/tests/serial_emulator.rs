@@ -129,10 +129,18 @@ fn percentile(mut v: Vec<f64>, p: f64) -> f64 {
         .unwrap_or(f64::NAN)
 }
 
+/// The timing tests run one at a time: each is a real-time pair of processes whose stamp
+/// errors are scheduling latencies, and two of them side by side on 2 cores measure each other.
+static TIMING: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// No loss at `rate` over the whole run, and the stamp errors against the true sample
 /// instants with `burst_ms` converter bursts: p99 under `limit_ns` over the [`soak_s`] seconds
 /// after `settle_s`.
 fn no_loss_and_stamps(rate: u32, burst_ms: u32, settle_s: f64, limit_ns: f64) -> Result<()> {
+    // a test that failed while holding the lock must not fail the others
+    let _one_at_a_time = TIMING
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     let rate_s = rate.to_string();
     let burst_s = burst_ms.to_string();
     // Startup (emulator, handshake) takes a few seconds before the first sample; the settle
