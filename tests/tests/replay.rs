@@ -258,7 +258,8 @@ fn mti_record_holds_every_sample_published_in_its_window() -> Result<()> {
     let st = Command::new(bin("mti"))
         .arg("--config")
         .arg(&inst.config_path)
-        .args(["record", "--duration", "4", "-o"])
+        // the acceptance's window: 60 s at 400 Hz
+        .args(["record", "--duration", "60", "-o"])
         .arg(&out)
         .output()?;
     assert!(
@@ -268,7 +269,8 @@ fn mti_record_holds_every_sample_published_in_its_window() -> Result<()> {
     );
     let r = read(&out, None)?;
     let n = r.raw.len() as u64;
-    assert!(n > 1200, "4 s at 400 Hz gave {n} raw samples");
+    // 24 000 expected; a loaded machine may start the recorder's subscription a little late
+    assert!(n > 23_000, "60 s at 400 Hz gave {n} raw samples");
     let (first, last) = (r.raw[0].seq, r.raw[r.raw.len() - 1].seq);
     assert_eq!(
         last - first + 1,
