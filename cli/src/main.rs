@@ -1,6 +1,7 @@
 //! `mti`: the operator's tool for mti-shm.
 
 mod allan;
+mod bench;
 mod cmd;
 mod common;
 mod eval;
@@ -32,6 +33,11 @@ enum Command {
     Record(cmd::record::RecordArgs),
     /// Allan deviation of a static recording: noise terms per axis, plot, filter config.
     Allan(cmd::allan::AllanArgs),
+    /// Measure latency, throughput, CPU and per-stage costs, each beside a baseline.
+    Bench(bench::BenchArgs),
+    /// One process of a `mti bench` baseline pipeline (internal).
+    #[command(hide = true)]
+    BenchRole(bench::roles::RoleArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -44,6 +50,8 @@ fn main() -> std::process::ExitCode {
         Command::Eval(a) => cmd::eval::run(&cli.common, a),
         Command::Record(a) => cmd::record::run(&cli.common, a),
         Command::Allan(a) => cmd::allan::run(&cli.common, a),
+        Command::Bench(a) => bench::run(&cli.common, a),
+        Command::BenchRole(a) => bench::roles::run(&cli.common, a),
     };
     mti_schemas::logging::exit_code("mti", result)
 }

@@ -127,6 +127,9 @@ pub struct Subscription<T: ImuSample> {
     last_sample: Option<Instant>,
     stale_after: Duration,
     busy_poll: bool,
+    /// With `busy_poll`: how long one receive spins before it sleeps on the event (`None`:
+    /// spins until a sample arrives or the timeout ends).
+    spin_budget: Option<Duration>,
 }
 
 impl<T: ImuSample> Subscription<T> {
@@ -156,6 +159,10 @@ impl<T: ImuSample> Subscription<T> {
             last_sample: None,
             stale_after: Duration::from_millis(config.stale_after_ms),
             busy_poll: config.busy_poll,
+            spin_budget: match config.spin_before_sleep_us {
+                0 => None,
+                us => Some(Duration::from_micros(us)),
+            },
         })
     }
 
@@ -177,6 +184,13 @@ impl<T: ImuSample> Subscription<T> {
     /// Spin instead of sleeping in [`Self::recv`] and [`Self::recv_timeout`].
     pub fn set_busy_poll(&mut self, on: bool) {
         self.busy_poll = on;
+    }
+
+    /// With busy polling: spin at most `budget` per receive, then sleep on the event
+    /// (`None`: spin until a sample arrives or the timeout ends). `[client]
+    /// spin_before_sleep_us` sets it.
+    pub fn set_spin_before_sleep(&mut self, budget: Option<Duration>) {
+        self.spin_budget = budget;
     }
 
     /// The next sample if one is queued, without waiting.
@@ -219,7 +233,14 @@ impl<T: ImuSample> Subscription<T> {
 
     /// Waits up to `timeout` for the next sample.
     pub fn recv_timeout(&mut self, timeout: Duration) -> Result<Option<Received<T>>, ClientError> {
-        let deadline = Instant::now() + timeout;
+        let start = Instant::now();
+        let deadline = start + timeout;
+        let spin_until = match (self.busy_poll, self.spin_budget) {
+            (false, _) => start,
+            (true, None) => deadline,
+            (true, Some(budget)) => start + budget.min(timeout),
+        };
+        let mut rounds: u32 = 0;
         loop {
             if let Some(s) = self.try_recv()? {
                 return Ok(Some(s));
@@ -228,8 +249,13 @@ impl<T: ImuSample> Subscription<T> {
             if now >= deadline {
                 return Ok(None);
             }
-            if self.busy_poll {
-                self.poll_events()?;
+            if now < spin_until {
+                // Publisher events are read only every 256 rounds: reading them re-arms the
+                // notification, which makes the publisher's next notify a syscall.
+                rounds = rounds.wrapping_add(1);
+                if rounds.is_multiple_of(256) {
+                    self.poll_events()?;
+                }
                 std::hint::spin_loop();
             } else {
                 let mut state = self.publisher;

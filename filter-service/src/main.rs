@@ -94,6 +94,7 @@ fn run(cli: Cli) -> Result<()> {
     let config = iceoryx_config(&transport)?;
     let node = create_node(&config, "mti-filter")?;
     let algorithm = filter.algorithm;
+    let (busy_poll, spin_before_sleep_us) = (filter.busy_poll, filter.spin_before_sleep_us);
     let delivery = if cli.lossless {
         Delivery::Lossless
     } else {
@@ -101,7 +102,7 @@ fn run(cli: Cli) -> Result<()> {
     };
     let mut service = FilterService::new(&node, &cli.device, filter, client.buffer_size, delivery)
         .with_context(|| format!("starting the filter service for device {}", cli.device))?;
-    tracing::info!(%algorithm, device = %cli.device, "filtering");
+    tracing::info!(%algorithm, device = %cli.device, busy_poll, spin_before_sleep_us, "filtering");
     let stats = service.run(&stop)?;
     tracing::info!(
         published = stats.published,

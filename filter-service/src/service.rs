@@ -1,6 +1,14 @@
-//! The filter service loop: waits on the `raw` event (no busy loop), filters every sample
-//! that arrived and publishes it on `filtered` with a notification. It outlives the driver:
-//! when the driver goes away it waits, and a new driver session re-initialises the bank.
+//! The filter service loop: waits on the `raw` event (no busy loop by default), filters every
+//! sample that arrived and publishes it on `filtered` with a notification. It outlives the
+//! driver: when the driver goes away it waits, and a new driver session re-initialises the
+//! bank.
+//!
+//! With `[filter] busy_poll = true` the loop spins on the `raw` queue instead of sleeping on
+//! the event (lowest latency, one busy core); `spin_before_sleep_us` > 0 bounds the spin after
+//! the last sample, after which the loop sleeps on the event again until the next one. While
+//! spinning it leaves the event's notifications unread, so the driver's notify stays a
+//! shared-memory flag (iceoryx2 only writes to the socket when the listener has read the last
+//! notification).
 
 use crate::bank::{BankStats, FilterBank};
 use crate::config::FilterConfig;
@@ -40,6 +48,26 @@ pub struct ServiceStats {
 pub struct FilterService {
     listener: iceoryx2::port::listener::Listener<Ipc>,
     path: SamplePath,
+    poll: Poll,
+}
+
+/// How the loop waits for samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Poll {
+    /// Sleep on the `raw` event.
+    Sleep,
+    /// Spin on the queue; after this long without a sample (if any) sleep on the event.
+    Spin(Option<Duration>),
+}
+
+impl Poll {
+    fn of(config: &FilterConfig) -> Self {
+        match (config.busy_poll, config.spin_before_sleep_us) {
+            (false, _) => Poll::Sleep,
+            (true, 0) => Poll::Spin(None),
+            (true, us) => Poll::Spin(Some(Duration::from_micros(us))),
+        }
+    }
 }
 
 /// Subscriber → bank → publisher.
@@ -76,8 +104,10 @@ impl FilterService {
             .create()
             .map_err(|e| iox("create listener", &e))?;
         let publisher = TopicPublisher::create(node, device, Topic::Filtered, delivery)?;
+        let poll = Poll::of(&config);
         Ok(Self {
             listener,
+            poll,
             path: SamplePath {
                 subscriber,
                 publisher,
@@ -100,6 +130,55 @@ impl FilterService {
 }
 
 impl SamplePath {
+    /// Spins on the `raw` queue until `stop`, or until `budget` passed without a sample.
+    /// Logs the status every 10 s from here too (never per sample).
+    fn spin(&mut self, stop: &AtomicBool, budget: Option<Duration>) -> Result<(), ServiceError> {
+        let mut last_sample = Instant::now();
+        let mut last_log = last_sample;
+        let mut logged = self.stats();
+        let mut idle_rounds: u32 = 0;
+        while !stop.load(Ordering::Relaxed) {
+            if self.drain()? > 0 {
+                idle_rounds = 0;
+                if budget.is_some() {
+                    last_sample = Instant::now();
+                }
+                continue;
+            }
+            std::hint::spin_loop();
+            idle_rounds = idle_rounds.wrapping_add(1);
+            // Clock reads only every 64 idle rounds: the spin stays a load of the queue.
+            if idle_rounds.is_multiple_of(64) {
+                let now = Instant::now();
+                if budget.is_some_and(|b| now.duration_since(last_sample) >= b) {
+                    return Ok(());
+                }
+                if now.duration_since(last_log) >= Duration::from_secs(10) {
+                    logged = self.log_status(logged);
+                    last_log = now;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Logs missed samples and counts since `logged`; returns the counts now.
+    fn log_status(&self, logged: ServiceStats) -> ServiceStats {
+        let now = self.stats();
+        if now.bank.missed > logged.bank.missed {
+            tracing::warn!(
+                missed = now.bank.missed - logged.bank.missed,
+                "raw samples missed in the last 10 s"
+            );
+        }
+        tracing::debug!(
+            published = now.published,
+            sessions = now.bank.sessions,
+            "status"
+        );
+        now
+    }
+
     fn drain(&mut self) -> Result<usize, ServiceError> {
         let mut n = 0;
         loop {
@@ -141,28 +220,31 @@ impl FilterService {
             .map_err(|e| ServiceError::WaitSet(format!("{e:?}")))?;
         let mut last_log = Instant::now();
         let mut logged = self.path.stats();
+        let wait_err = |e: &dyn std::fmt::Debug| ServiceError::WaitSet(format!("{e:?}"));
+        // Spin (in busy-poll mode) at the start and after every wake-up that brought samples.
+        let mut spin_next = true;
         while !stop.load(Ordering::Relaxed) {
+            if let (Poll::Spin(budget), true) = (self.poll, spin_next) {
+                self.path.spin(stop, budget)?;
+                if stop.load(Ordering::Relaxed) {
+                    break;
+                }
+                // The spin budget ran out: read the notifications so the next sample wakes
+                // the WaitSet, and take what arrived meanwhile before sleeping.
+                let _ = self.listener.try_wait(|_| {});
+                if self.path.drain()? > 0 {
+                    continue;
+                }
+            }
             waitset
                 .wait_and_process_once(|_| CallbackProgression::Continue)
-                .map_err(|e| ServiceError::WaitSet(format!("{e:?}")))?;
+                .map_err(|e| wait_err(&e))?;
             // Consume the notifications, then the samples (also on a tick: nothing waits
             // longer than TICK even if a notification was lost).
             let _ = self.listener.try_wait(|_| {});
-            self.path.drain()?;
+            spin_next = self.path.drain()? > 0;
             if last_log.elapsed() >= Duration::from_secs(10) {
-                let now = self.path.stats();
-                if now.bank.missed > logged.bank.missed {
-                    tracing::warn!(
-                        missed = now.bank.missed - logged.bank.missed,
-                        "raw samples missed in the last 10 s"
-                    );
-                }
-                tracing::debug!(
-                    published = now.published,
-                    sessions = now.bank.sessions,
-                    "status"
-                );
-                logged = now;
+                logged = self.path.log_status(logged);
                 last_log = Instant::now();
             }
         }

@@ -89,12 +89,25 @@ impl ConfigFile {
 
     /// Parses TOML text as if read from `path`.
     pub fn parse(text: &str, path: &Path) -> Result<Self, ConfigError> {
-        let table: toml::Table =
-            text.parse()
-                .map_err(|e: toml::de::Error| ConfigError::Syntax {
-                    path: path.to_owned(),
-                    message: e.to_string().trim_end().to_owned(),
-                })?;
+        if text.trim().is_empty() {
+            // most likely a write that did not finish; a file of comments selects the defaults
+            return Err(ConfigError::Syntax {
+                path: path.to_owned(),
+                message: "the file is empty (for the defaults, give no --config)".to_owned(),
+            });
+        }
+        let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
+            let at = e.span().map(|s| {
+                let before = text.get(..s.start).unwrap_or(text);
+                let line = before.matches('\n').count() + 1;
+                let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+                format!("line {line}, column {column}: ")
+            });
+            ConfigError::Syntax {
+                path: path.to_owned(),
+                message: format!("{}{}", at.unwrap_or_default(), e.message().trim_end()),
+            }
+        })?;
         for (key, value) in &table {
             if !SECTIONS.contains(&key.as_str()) || !value.is_table() {
                 return Err(ConfigError::UnknownSection {
@@ -187,6 +200,9 @@ pub struct ClientConfig {
     pub stale_after_ms: u64,
     /// Receive by spinning instead of sleeping on the event (lowest latency, one busy core).
     pub busy_poll: bool,
+    /// With `busy_poll`: each receive spins at most this long, then sleeps on the event, µs
+    /// (0–1000000). 0 (the default) spins until a sample arrives or the timeout ends.
+    pub spin_before_sleep_us: u64,
 }
 
 impl Default for ClientConfig {
@@ -195,6 +211,7 @@ impl Default for ClientConfig {
             buffer_size: 256,
             stale_after_ms: 500,
             busy_poll: false,
+            spin_before_sleep_us: 0,
         }
     }
 }
@@ -215,6 +232,13 @@ impl ClientConfig {
             self.stale_after_ms,
             1,
             600_000,
+        )?;
+        check_range(
+            origin,
+            "client.spin_before_sleep_us",
+            self.spin_before_sleep_us,
+            0,
+            1_000_000,
         )
     }
 }
