@@ -364,9 +364,10 @@ fn emitted_config_loads_and_filters_at_least_as_well_as_the_defaults() {
 
 /// Acceptance 6 where it does not hold yet: at the simulator's own levels the accelerometer's
 /// emitted K is about 3× the true 2e-5 m/s²/√s (the rising flank of its 60 s Gauss–Markov bias
-/// is read as rate random walk), and msharkf scores 6.0 % worse than with the defaults.
+/// is read as rate random walk), and msharkf scores 4.6 % worse than with the defaults (6.0 %
+/// before the accelerometer's covariance-matching Q̂ became a default).
 #[test]
-#[ignore = "acc at the default levels: emitted config 6.0 % worse than the hand defaults; issue 6"]
+#[ignore = "acc at the default levels: emitted config 4.6 % worse than the hand defaults; issue 6"]
 fn emitted_config_matches_the_defaults_on_acc_at_the_default_levels() {
     let (e, d) = emitted_vs_defaults(1.0, 11);
     assert!(e.1 <= 1.02 * d.1, "x1 acc: emitted {e:?} vs defaults {d:?}");
