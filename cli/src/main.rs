@@ -41,7 +41,17 @@ enum Command {
 }
 
 fn main() -> std::process::ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        // help, version, and the help shown when no command is given: clap prints them
+        Err(e)
+            if !e.use_stderr()
+                || e.kind() == clap::error::ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand =>
+        {
+            e.exit()
+        }
+        Err(e) => return mti_schemas::logging::usage_error("mti", &e.render().to_string()),
+    };
     mti_schemas::logging::init(cli.common.verbosity());
     let result = match cli.command {
         Command::Up(a) => cmd::up::run(&cli.common, a),

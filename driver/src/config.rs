@@ -89,6 +89,20 @@ impl DriverConfig {
                 reason: "must list at least one output".to_owned(),
             });
         }
+        let mut seen = std::collections::HashSet::new();
+        if let Some((i, o)) = self
+            .outputs
+            .iter()
+            .enumerate()
+            .find(|(_, o)| !seen.insert(*o))
+        {
+            return Err(ConfigError::Range {
+                origin: origin.to_owned(),
+                key: "driver.outputs".to_owned(),
+                value: format!("{o:?} (entry {})", i + 1),
+                reason: "lists an output twice".to_owned(),
+            });
+        }
         if self.port.is_empty() {
             return Err(ConfigError::Range {
                 origin: origin.to_owned(),

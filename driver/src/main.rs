@@ -141,7 +141,17 @@ struct EmulateArgs {
 }
 
 fn main() -> std::process::ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        // help, version, and the help shown when no command is given: clap prints them
+        Err(e)
+            if !e.use_stderr()
+                || e.kind() == clap::error::ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand =>
+        {
+            e.exit()
+        }
+        Err(e) => return mti_schemas::logging::usage_error("mti-driver", &e.render().to_string()),
+    };
     mti_schemas::logging::init(cli.verbose as i8 - cli.quiet as i8);
     mti_schemas::logging::exit_code("mti-driver", run(cli))
 }
@@ -150,6 +160,8 @@ fn load(cli: &Cli) -> Result<(DriverConfig, TransportConfig)> {
     let file = ConfigFile::load(cli.config.as_deref())?;
     let mut driver: DriverConfig = file.section("driver")?;
     let transport: TransportConfig = file.section("transport")?;
+    // a bad [transport] is reported with the rest of the file, before anything starts
+    iceoryx_config(&transport).with_context(|| format!("config {}", file.origin()))?;
     driver.validate(&file.origin())?;
     cli.overrides.apply(&mut driver);
     driver.validate("command line")?;
@@ -207,6 +219,14 @@ fn emulate(cli: &Cli, a: &EmulateArgs) -> Result<()> {
         if !(0.0..=1.0).contains(&p) {
             bail!("{name} {p}: must be between 0 and 1");
         }
+    }
+    use mti_schemas::config::check_range;
+    check_range("command line", "--rate", a.rate, 1, 2000)?;
+    check_range("command line", "--drift-ppm", a.drift_ppm, -1000.0, 1000.0)?;
+    check_range("command line", "--burst-ms", a.burst_ms, 0.0, 1000.0)?;
+    check_range("command line", "--unplug-for", a.unplug_for, 0.0, 1e6)?;
+    if let Some(s) = a.unplug_after {
+        check_range("command line", "--unplug-after", s, 0.0, 1e6)?;
     }
     if mti_driver::xbus::BaudCode::from_bps(a.baud).is_none() {
         bail!("--baud {}: not a rate of the device", a.baud);

@@ -60,7 +60,17 @@ enum Command {
 }
 
 fn main() -> std::process::ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        // help, version, and the help shown when no command is given: clap prints them
+        Err(e)
+            if !e.use_stderr()
+                || e.kind() == clap::error::ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand =>
+        {
+            e.exit()
+        }
+        Err(e) => return mti_schemas::logging::usage_error("mti-filter", &e.render().to_string()),
+    };
     mti_schemas::logging::init(cli.verbose as i8 - cli.quiet as i8);
     mti_schemas::logging::exit_code("mti-filter", run(cli))
 }
@@ -70,6 +80,8 @@ fn run(cli: Cli) -> Result<()> {
     let mut filter: FilterConfig = file.section("filter")?;
     let client: ClientConfig = file.section("client")?;
     let transport: TransportConfig = file.section("transport")?;
+    // a bad [transport] is reported with the rest of the file, before anything starts
+    iceoryx_config(&transport).with_context(|| format!("config {}", file.origin()))?;
     filter.validate(&file.origin())?;
     client.validate(&file.origin())?;
     if let Some(a) = cli.algorithm {

@@ -48,10 +48,14 @@ pub const MAX_NODES: usize = 48;
 #[derive(Debug, Error)]
 pub enum TransportError {
     /// The prefix is not a valid file name.
-    #[error("transport.prefix `{0}` is not a valid file name prefix")]
+    #[error(
+        "transport.prefix `{0}` is not a valid file name prefix (1 to {MAX_PREFIX_LEN} bytes, no `/`)"
+    )]
     Prefix(String),
     /// The root path is not a valid absolute path.
-    #[error("transport.root_path `{0}` is not a valid path")]
+    #[error(
+        "transport.root_path `{0}` is not a valid path (absolute, at most {MAX_ROOT_PATH_LEN} bytes)"
+    )]
     RootPath(String),
     /// A service name could not be formed.
     #[error("service name `{0}` is invalid")]
@@ -79,9 +83,22 @@ impl TransportError {
     }
 }
 
+/// Longest `transport.prefix`, bytes.
+pub const MAX_PREFIX_LEN: usize = 32;
+/// Longest `transport.root_path`, bytes.
+pub const MAX_ROOT_PATH_LEN: usize = 128;
+
 /// Builds the iceoryx2 config of a `[transport]` section, starting from iceoryx2's built-in
 /// defaults (not a global config file, so every process sees the same).
 pub fn iceoryx_config(t: &TransportConfig) -> Result<Config, TransportError> {
+    // iceoryx2 paths hold at most 255 bytes and it aborts on longer ones: the node folders and
+    // tags under the root path take about 90 bytes besides the root and the prefix
+    if t.prefix.len() > MAX_PREFIX_LEN {
+        return Err(TransportError::Prefix(t.prefix.clone()));
+    }
+    if t.root_path.len() > MAX_ROOT_PATH_LEN {
+        return Err(TransportError::RootPath(t.root_path.clone()));
+    }
     let mut config = Config::default();
     config.global.prefix =
         FileName::new(t.prefix.as_bytes()).map_err(|_| TransportError::Prefix(t.prefix.clone()))?;
@@ -95,20 +112,118 @@ pub fn iceoryx_config(t: &TransportConfig) -> Result<Config, TransportError> {
     let path =
         Path::new(root.as_bytes()).map_err(|_| TransportError::RootPath(t.root_path.clone()))?;
     config.global.set_root_path(&path);
+    // Dead-node cleanup, pinned here rather than left to iceoryx2's defaults: a process
+    // killed with SIGKILL leaves its node and ports behind, and nothing may stop the next
+    // start. `create_node` cleans up right after creating the node (and says so); opening a
+    // service and dropping a node clean up what they find too.
+    config.global.node.cleanup_dead_nodes_on_creation = false;
+    config.global.node.cleanup_dead_nodes_on_destruction = true;
+    config.global.service.cleanup_dead_nodes_on_open = true;
     Ok(config)
 }
 
-/// Creates a node in the given instance. Signal handling is left to the process (iceoryx2's
-/// own handler would fight the binaries' Ctrl-C handling).
+/// How long `create_node` waits for another process that is cleaning up the same dead node.
+const DEAD_NODE_CLEANUP_WAIT: std::time::Duration = std::time::Duration::from_secs(1);
+
+/// Creates a node in the given instance, then removes what dead nodes of the instance left
+/// behind (processes killed without cleaning up), so that their stale ports never block this
+/// process's services; logs how many it cleaned up. Signal handling is left to the process
+/// (iceoryx2's own handler would fight the binaries' Ctrl-C handling).
 pub fn create_node(config: &Config, name: &str) -> Result<Node<Ipc>, TransportError> {
     let node_name =
         NodeName::new(name).map_err(|e| TransportError::iceoryx("node name", name, e))?;
-    NodeBuilder::new()
+    // owner-only instance: the root path 0700 before the node, the management segment after
+    owner_only_root(config)?;
+    let node = NodeBuilder::new()
         .name(&node_name)
         .config(config)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Ipc>()
-        .map_err(|e| TransportError::iceoryx("create node", name, e))
+        .map_err(|e| TransportError::iceoryx("create node", name, e))?;
+    owner_only_mgmt_segment(config);
+    let cleanup = node.blocking_cleanup_dead_nodes(DEAD_NODE_CLEANUP_WAIT);
+    if cleanup.cleanups > 0 {
+        tracing::info!(
+            node = name,
+            dead_nodes = cleanup.cleanups,
+            "cleaned up after dead iceoryx2 nodes"
+        );
+    }
+    if cleanup.failed_cleanups > 0 {
+        tracing::warn!(
+            node = name,
+            dead_nodes = cleanup.failed_cleanups,
+            "could not clean up after dead iceoryx2 nodes"
+        );
+    }
+    Ok(node)
+}
+
+/// Mode bits of group and others.
+const GROUP_OTHER: u32 = 0o077;
+
+/// Whether a file mode has no group or other bits.
+pub fn owner_only(mode: u32) -> bool {
+    mode & GROUP_OTHER == 0
+}
+
+/// Makes the root path a directory of mode 0700, created if missing (missing parents 0700
+/// too), narrowed if it is ours and has group or other bits. iceoryx2 creates its folders in
+/// it with 0750, so this keeps everything below it from other users. A root of another user
+/// is left as it is (iceoryx2 then reports what it cannot do there).
+fn owner_only_root(config: &Config) -> Result<(), TransportError> {
+    use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
+    let root = config.global.root_path().to_string();
+    let fail = |e: std::io::Error| TransportError::RootPath(format!("{root}: {e}"));
+    let dir = std::path::Path::new(&root);
+    if !dir.exists() {
+        std::fs::DirBuilder::new()
+            .recursive(true)
+            .mode(0o700)
+            .create(dir)
+            .map_err(fail)?;
+    }
+    let meta = std::fs::metadata(dir).map_err(fail)?;
+    if !meta.is_dir() {
+        return Err(TransportError::RootPath(format!("{root}: not a directory")));
+    }
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    let me = unsafe { libc::geteuid() };
+    if meta.uid() == me && !owner_only(meta.mode()) {
+        std::fs::set_permissions(dir, std::fs::Permissions::from_mode(meta.mode() & 0o7700))
+            .map_err(fail)?;
+    }
+    Ok(())
+}
+
+/// iceoryx2 0.10 makes its per-prefix management segment (a node counter,
+/// `<prefix>…_node.<version>.global_mgmt` in `/dev/shm`) readable and writable by everyone so
+/// that users may share an instance; this narrows ours to 0600. Best effort: a segment of
+/// another user is left alone, a failure is logged.
+fn owner_only_mgmt_segment(config: &Config) {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    let prefix = config.global.prefix.to_string();
+    let Ok(entries) = std::fs::read_dir("/dev/shm") else {
+        return;
+    };
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    let me = unsafe { libc::geteuid() };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        if !(name.starts_with(&prefix) && name.ends_with(".global_mgmt")) {
+            continue;
+        }
+        let path = entry.path();
+        if let Ok(meta) = std::fs::metadata(&path)
+            && meta.uid() == me
+            && !owner_only(meta.mode())
+            && let Err(e) = std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600))
+        {
+            tracing::warn!(file = %path.display(), error = %e,
+                "cannot make the iceoryx2 management segment owner-only");
+        }
+    }
 }
 
 /// The two services of one topic.

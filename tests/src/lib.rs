@@ -261,3 +261,80 @@ pub fn record_sim(
     }
     Ok(())
 }
+
+/// The child of `parent` whose executable name is `name`, if one runs.
+pub fn child_named(parent: u32, name: &str) -> Option<u32> {
+    children_of(parent)
+        .into_iter()
+        .find(|p| comm(*p) == name && alive(*p))
+}
+
+/// Reads a growing log file line by line: each call returns the complete lines (ending in
+/// `\n`) written since the last call; a partly written last line waits for its end.
+pub struct LogTail {
+    path: PathBuf,
+    offset: u64,
+    partial: String,
+}
+
+impl LogTail {
+    /// Follows `path` from its start.
+    pub fn new(path: &Path) -> Self {
+        Self {
+            path: path.to_path_buf(),
+            offset: 0,
+            partial: String::new(),
+        }
+    }
+
+    /// The complete lines added since the last call.
+    pub fn lines(&mut self) -> Vec<String> {
+        use std::io::{Read, Seek, SeekFrom};
+        let mut buf = Vec::new();
+        if let Ok(mut f) = std::fs::File::open(&self.path)
+            && f.seek(SeekFrom::Start(self.offset)).is_ok()
+        {
+            let _ = f.read_to_end(&mut buf);
+        }
+        self.offset += buf.len() as u64;
+        self.partial.push_str(&String::from_utf8_lossy(&buf));
+        let mut out = Vec::new();
+        while let Some(i) = self.partial.find('\n') {
+            out.push(self.partial[..i].to_owned());
+            self.partial.drain(..=i);
+        }
+        out
+    }
+}
+
+/// A small deterministic random generator (SplitMix64) for fault schedules: the same seed
+/// gives the same schedule.
+#[derive(Debug, Clone)]
+pub struct Rng(u64);
+
+impl Rng {
+    /// A generator from `seed`.
+    pub fn new(seed: u64) -> Self {
+        Self(seed)
+    }
+
+    /// The next 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// A number in `0..n` (`n` > 0).
+    pub fn below(&mut self, n: u64) -> u64 {
+        self.next_u64() % n
+    }
+
+    /// A duration uniformly in `[lo, hi)`.
+    pub fn duration(&mut self, lo: Duration, hi: Duration) -> Duration {
+        let span = hi.saturating_sub(lo).as_micros().max(1) as u64;
+        lo + Duration::from_micros(self.below(span))
+    }
+}

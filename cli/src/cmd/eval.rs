@@ -88,6 +88,9 @@ pub fn run(common: &Common, args: EvalArgs) -> Result<()> {
     filter.validate(&file.origin())?;
     mti_schemas::config::check_range("command line", "--rate", args.rate, 1.0, 2000.0)?;
     mti_schemas::config::check_range("command line", "--noise-scale", args.noise_scale, 0.0, 1e3)?;
+    if let Some(s) = args.duration {
+        mti_schemas::config::check_range("command line", "--duration", s, 1.0, 1e7)?;
+    }
     let noise = scaled(&driver.noise, args.noise_scale);
     let scenarios: Vec<Scenario> = match args.scenario {
         ScenarioArg::Static => vec![Scenario::Static],

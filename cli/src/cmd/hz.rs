@@ -53,6 +53,9 @@ pub struct HzReport {
 
 /// Runs `mti hz`.
 pub fn run(common: &Common, args: HzArgs) -> Result<()> {
+    if let Some(s) = args.duration {
+        mti_schemas::config::check_range("command line", "--duration", s, 1e-3, 1e9)?;
+    }
     match args.topic {
         Topic::Raw => hz::<RawImuSample>(common, &args),
         Topic::Filtered => hz::<FilteredImuSample>(common, &args),

@@ -32,6 +32,9 @@ pub fn run(common: &Common, args: RecordArgs) -> Result<()> {
     use mti_schemas::names::Topic;
     let file = common.file()?;
     let driver: DriverConfig = file.section("driver")?;
+    if let Some(s) = args.duration {
+        mti_schemas::config::check_range("command line", "--duration", s, 1e-3, 1e9)?;
+    }
     let client = common.client()?;
     let want_raw = args.topics.contains(&Topic::Raw);
     let want_filtered = args.topics.contains(&Topic::Filtered);

@@ -5,6 +5,7 @@ use crate::common::{Common, stop_flag};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use hdrhistogram::Histogram;
+use mti_client::PublisherState;
 use mti_driver::config::{DriverConfig, DriverOverrides};
 use mti_filter::config::FilterConfig;
 use mti_schemas::Algorithm;
@@ -31,11 +32,16 @@ pub struct UpArgs {
     status_every: f64,
 }
 
-/// Shortest wait before restarting a child that died, doubled per quick death up to 2 s.
+/// Shortest wait before restarting a child that died, doubled per quick death up to 1 s: a
+/// child that fails at start is retried at most once a second, and a killed one is back
+/// within about a second whatever came before (the fault tests kill children at random, often
+/// again before they ran long).
 const MIN_BACKOFF: Duration = Duration::from_millis(100);
-const MAX_BACKOFF: Duration = Duration::from_secs(2);
-/// A child that ran this long is healthy: its next death restarts after MIN_BACKOFF.
-const HEALTHY_AFTER: Duration = Duration::from_secs(10);
+const MAX_BACKOFF: Duration = Duration::from_secs(1);
+/// A child that ran this long started fine: its next death restarts after MIN_BACKOFF.
+const HEALTHY_AFTER: Duration = Duration::from_secs(1);
+/// How long the first start waits for the filter to subscribe before it starts the driver.
+const FILTER_READY_WAIT: Duration = Duration::from_secs(3);
 /// How long children get to exit after SIGTERM before SIGKILL.
 const STOP_GRACE: Duration = Duration::from_millis(800);
 
@@ -157,6 +163,13 @@ pub fn run(common: &Common, args: UpArgs) -> Result<()> {
         filter.algorithm = a;
     }
     driver.validate("command line")?;
+    mti_schemas::config::check_range(
+        "command line",
+        "--status-every",
+        args.status_every,
+        0.0,
+        1e6,
+    )?;
 
     let mut shared = vec!["--device".to_owned(), common.device.clone()];
     if let Some(c) = &common.config {
@@ -174,11 +187,15 @@ pub fn run(common: &Common, args: UpArgs) -> Result<()> {
     filter_args.extend(["--algorithm".to_owned(), filter.algorithm.name().to_owned()]);
 
     let now = Instant::now();
+    // The filter starts first: its `raw` subscription exists before the driver publishes
+    // `seq` 0, so `filtered` carries the whole session from its first sample (a filter started
+    // later would silently skip the driver's first samples: clients of `filtered` cannot tell
+    // them from samples published before they subscribed).
     let mut children = [
         Supervised {
-            name: "mti-driver",
-            program: sibling("mti-driver")?,
-            args: driver_args,
+            name: "mti-filter",
+            program: sibling("mti-filter")?,
+            args: filter_args,
             child: None,
             started: now,
             next_start: now,
@@ -186,9 +203,9 @@ pub fn run(common: &Common, args: UpArgs) -> Result<()> {
             restarts: 0,
         },
         Supervised {
-            name: "mti-filter",
-            program: sibling("mti-filter")?,
-            args: filter_args,
+            name: "mti-driver",
+            program: sibling("mti-driver")?,
+            args: driver_args,
             child: None,
             started: now,
             next_start: now,
@@ -225,6 +242,17 @@ fn supervise(
     let mut filtered = client.subscribe_filtered()?;
     for c in children.iter_mut() {
         c.spawn()?;
+        if c.name == "mti-filter" {
+            // The filter subscribes to `raw` before it creates its `filtered` publisher, whose
+            // appearance our `filtered` subscription hears: only then start the driver.
+            let deadline = Instant::now() + FILTER_READY_WAIT;
+            while filtered.publisher_state()? != PublisherState::Up
+                && Instant::now() < deadline
+                && !stop.load(Ordering::Relaxed)
+            {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        }
         // Stagger the starts: a node scanned while half-created reads as dead to iceoryx2.
         std::thread::sleep(Duration::from_millis(50));
     }
@@ -265,8 +293,8 @@ fn supervise(
                 r.missed,
                 f.missed,
                 r.sessions,
-                children[0].restarts,
                 children[1].restarts,
+                children[0].restarts,
             );
             if tty {
                 eprint!("\r\x1b[2K{line}");
