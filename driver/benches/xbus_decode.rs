@@ -7,46 +7,16 @@
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
-use mti_driver::xbus::{
-    DataType, FrameDecoder, MtData2, PacketValue, Xdi, encode_frame, encode_mtdata2, mid,
-};
+use mti_driver::xbus::typical::{TYPICAL_FRAME_BYTES, typical_stream};
+use mti_driver::xbus::{FrameDecoder, MtData2};
 
 const FRAMES: usize = 250_000;
 const CHUNK: usize = 4096;
 const RUNS: usize = 15;
 
 fn stream() -> Vec<u8> {
-    let mut out = Vec::with_capacity(FRAMES * 62);
-    let mut payload = Vec::with_capacity(64);
-    for i in 0..FRAMES {
-        let t = i as f64 * 0.01;
-        payload.clear();
-        encode_mtdata2(
-            &[
-                (Xdi::of(DataType::PacketCounter), PacketValue::U16(i as u16)),
-                (
-                    Xdi::of(DataType::SampleTimeFine),
-                    PacketValue::U32((i * 100) as u32),
-                ),
-                (
-                    Xdi::of(DataType::Acceleration),
-                    PacketValue::Floats(&[0.01 * t.sin(), -0.02 * t.cos(), 9.81]),
-                ),
-                (
-                    Xdi::of(DataType::RateOfTurn),
-                    PacketValue::Floats(&[0.001 * t.cos(), 0.002, -0.001 * t.sin()]),
-                ),
-                (
-                    Xdi::of(DataType::MagneticField),
-                    PacketValue::Floats(&[0.3, -0.1 * t.sin(), 0.9]),
-                ),
-            ],
-            &mut payload,
-        )
-        .expect("encodes");
-        encode_frame(mid::MT_DATA2, &payload, &mut out).expect("frames");
-    }
-    assert_eq!(out.len(), FRAMES * 62);
+    let out = typical_stream(FRAMES).expect("the typical stream encodes");
+    assert_eq!(out.len(), FRAMES * TYPICAL_FRAME_BYTES);
     out
 }
 

@@ -4,9 +4,7 @@
 //! 100 Hz on six axes (against the naive O(N·m) definition at the shortest taus).
 
 use anyhow::{Context, Result};
-use mti_driver::xbus::{
-    DataType, FrameDecoder, MtData2, PacketValue, Xdi, encode_frame, encode_mtdata2, mid,
-};
+use mti_driver::xbus::{FrameDecoder, MtData2};
 use mti_filter::allan::{AllanOptions, TauSpec, analyse_axis, oadev, oadev_naive};
 use mti_filter::config::FilterConfig;
 use mti_filter::filters::{StepInput, StepOutput, build};
@@ -134,37 +132,7 @@ pub fn filter_cost(samples: usize, runs: usize) -> Result<FilterCost> {
 /// Xbus decode throughput (the driver's path: framing + `MtData2::decode_into`) and a memcpy
 /// of the same bytes, MB/s.
 pub fn decode_mbps(frames: usize, runs: usize) -> Result<(f64, f64)> {
-    let mut buf = Vec::with_capacity(frames * 62);
-    let mut payload = Vec::with_capacity(64);
-    for i in 0..frames {
-        let t = i as f64 * 0.01;
-        payload.clear();
-        encode_mtdata2(
-            &[
-                (Xdi::of(DataType::PacketCounter), PacketValue::U16(i as u16)),
-                (
-                    Xdi::of(DataType::SampleTimeFine),
-                    PacketValue::U32((i * 100) as u32),
-                ),
-                (
-                    Xdi::of(DataType::Acceleration),
-                    PacketValue::Floats(&[0.01 * t.sin(), -0.02 * t.cos(), 9.81]),
-                ),
-                (
-                    Xdi::of(DataType::RateOfTurn),
-                    PacketValue::Floats(&[0.001 * t.cos(), 0.002, -0.001 * t.sin()]),
-                ),
-                (
-                    Xdi::of(DataType::MagneticField),
-                    PacketValue::Floats(&[0.3, -0.1 * t.sin(), 0.9]),
-                ),
-            ],
-            &mut payload,
-        )
-        .map_err(|e| anyhow::anyhow!("encoding a test frame: {e:?}"))?;
-        encode_frame(mid::MT_DATA2, &payload, &mut buf)
-            .map_err(|e| anyhow::anyhow!("framing a test frame: {e:?}"))?;
-    }
+    let buf = mti_driver::xbus::typical::typical_stream(frames)?;
     const CHUNK: usize = 4096;
     let mut reused = MtData2::default();
     let mut bad = 0u64;

@@ -15,6 +15,7 @@ pub mod frame;
 pub mod json;
 pub mod messages;
 pub mod mtdata2;
+pub mod typical;
 
 pub use frame::{
     DEFAULT_MAX_PAYLOAD, DecoderStats, Frame, FrameDecoder, FrameError, checksum, encode_frame,
