@@ -153,28 +153,14 @@ fn publisher<T: Debug + ZeroCopySend + 'static>(
     Ok((p, n))
 }
 
-/// Sleeps until `deadline_ns` on `CLOCK_MONOTONIC` (absolute), as the driver paces.
-pub fn sleep_until(deadline_ns: u64) {
-    let ts = libc::timespec {
-        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
-        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
-    };
-    // SAFETY: clock_nanosleep reads the valid `ts`; the remainder may be null with
-    // TIMER_ABSTIME.
-    unsafe {
-        libc::clock_nanosleep(
-            libc::CLOCK_MONOTONIC,
-            libc::TIMER_ABSTIME,
-            &ts,
-            std::ptr::null_mut(),
-        );
-    }
-}
-
 /// Paces sample `i` at `rate` Hz from `start_ns` (no pacing at rate 0).
 fn pace(start_ns: u64, i: u64, rate: f64) {
     if rate > 0.0 {
-        sleep_until(start_ns + (i as f64 * 1e9 / rate) as u64);
+        // paced as the driver paces; nothing raises the stop flag of a baseline role
+        mti_driver::source::sim::sleep_until(
+            start_ns + (i as f64 * 1e9 / rate) as u64,
+            &std::sync::atomic::AtomicBool::new(false),
+        );
     }
 }
 
