@@ -910,11 +910,23 @@ fn a_stuck_consumer_changes_no_rate_and_is_told_its_exact_loss() -> Result<()> {
             "normal client missed {normal_missed} {topic} samples"
         );
         let normal_set: HashSet<u64> = normal_recs.iter().map(|r| r.seq).collect();
-        let (f, l) = (stuck_recs[0].seq, stuck_recs[stuck_recs.len() - 1].seq);
+        // all three are stopped together, so either may have read a last sample the other
+        // did not: compare up to the last seq both reached
+        let normal_last = normal_recs.last().map_or(0, |r| r.seq);
+        let (f, l) = (
+            stuck_recs[0].seq,
+            stuck_recs[stuck_recs.len() - 1].seq.min(normal_last),
+        );
+        let stuck_recs: Vec<Rec> = stuck_recs.into_iter().filter(|r| r.seq <= l).collect();
         let stuck_set: HashSet<u64> = stuck_recs.iter().map(|r| r.seq).collect();
+        let uncovered: Vec<u64> = (f..=l).filter(|q| !normal_set.contains(q)).collect();
         ensure!(
-            (f..=l).all(|q| normal_set.contains(&q)),
-            "the normal client does not cover {f}..={l}"
+            uncovered.is_empty(),
+            "the normal client does not cover {f}..={l}: it lacks {} seq values, first {:?}; its {topic} seq run {:?}..={:?}",
+            uncovered.len(),
+            &uncovered[..uncovered.len().min(12)],
+            normal_recs.first().map(|r| r.seq),
+            normal_recs.last().map(|r| r.seq)
         );
         let true_loss = (f..=l).filter(|q| !stuck_set.contains(q)).count() as u64;
         let reported: u64 = stuck_recs.iter().map(|r| r.missed_before).sum();
