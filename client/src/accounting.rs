@@ -32,6 +32,9 @@ pub struct SeqAccounting {
     pub sessions: u64,
     /// Samples whose `seq` went backwards within a session.
     pub backwards: u64,
+    /// Samples accounted in order and then rejected by the reader (invalid values): moved
+    /// out of `received`.
+    pub invalid: u64,
 }
 
 impl SeqAccounting {
@@ -63,6 +66,13 @@ impl SeqAccounting {
         }
         event
     }
+
+    /// Moves the sample just accounted in order from `received` to `invalid`: it arrived but
+    /// was not delivered. Its `seq` still counts as seen, so it is not reported as missed.
+    pub fn reject_received(&mut self) {
+        self.received = self.received.saturating_sub(1);
+        self.invalid += 1;
+    }
 }
 
 #[cfg(test)]
@@ -82,5 +92,9 @@ mod tests {
             (a.received, a.missed, a.sessions, a.backwards),
             (4, 5, 2, 2)
         );
+        a.observe(7, 3);
+        a.reject_received();
+        assert_eq!(a.observe(7, 4), SeqEvent::InOrder { missed: 0 });
+        assert_eq!((a.received, a.missed, a.invalid), (5, 5, 1));
     }
 }

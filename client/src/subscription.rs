@@ -30,6 +30,18 @@ pub trait ImuSample: Debug + Copy + ZeroCopySend + 'static {
     /// When the *driver* published the sample (for filtered samples: the raw sample's
     /// publish time), `CLOCK_MONOTONIC` ns: the start of the end-to-end latency.
     fn origin_publish_ns(&self) -> u64;
+    /// The first field that `present` says holds a value but that is not finite (NaN or
+    /// infinite), by name; `None` when every present value is finite.
+    fn nonfinite_field(&self) -> Option<&'static str>;
+}
+
+/// The name of the first field among `fields` whose bit is set in `present` and whose
+/// values are not all finite.
+fn first_nonfinite(present: u32, fields: &[(u32, &'static str, &[f64])]) -> Option<&'static str> {
+    fields
+        .iter()
+        .find(|(bit, _, v)| present & bit != 0 && !v.iter().all(|x| x.is_finite()))
+        .map(|(_, name, _)| *name)
 }
 
 impl ImuSample for RawImuSample {
@@ -45,6 +57,19 @@ impl ImuSample for RawImuSample {
     }
     fn origin_publish_ns(&self) -> u64 {
         self.publish_ns
+    }
+    fn nonfinite_field(&self) -> Option<&'static str> {
+        use mti_schemas::flags::present as p;
+        first_nonfinite(
+            self.present,
+            &[
+                (p::ACC, "acc", &self.acc),
+                (p::GYR, "gyr", &self.gyr),
+                (p::MAG, "mag", &self.mag),
+                (p::QUAT, "quat", &self.quat),
+                (p::TEMPERATURE, "temperature", &[self.temperature]),
+            ],
+        )
     }
 }
 
@@ -62,6 +87,20 @@ impl ImuSample for FilteredImuSample {
     fn origin_publish_ns(&self) -> u64 {
         self.raw_publish_ns
     }
+    fn nonfinite_field(&self) -> Option<&'static str> {
+        use mti_schemas::flags::present as p;
+        first_nonfinite(
+            self.present,
+            &[
+                (p::ACC, "acc", &self.acc),
+                (p::GYR, "gyr", &self.gyr),
+                (p::MAG, "mag", &self.mag),
+                (p::TEMPERATURE, "temperature", &[self.temperature]),
+                (p::INERTIAL, "alpha", &self.alpha),
+                (p::INERTIAL, "r_hat", &self.r_hat),
+            ],
+        )
+    }
 }
 
 /// A received sample, read in place in shared memory. Dereferences to the sample; dropping
@@ -72,6 +111,9 @@ pub struct Received<T: ImuSample> {
     pub missed_before: u64,
     /// This sample starts a new driver session.
     pub new_session: bool,
+    /// Samples just before this one that arrived but were withheld because a value
+    /// `present` marks was not finite (they are not in `missed_before`).
+    pub invalid_before: u64,
 }
 
 impl<T: ImuSample> Deref for Received<T> {
@@ -87,6 +129,7 @@ impl<T: ImuSample> Debug for Received<T> {
             .field("sample", self.sample.payload())
             .field("missed_before", &self.missed_before)
             .field("new_session", &self.new_session)
+            .field("invalid_before", &self.invalid_before)
             .finish()
     }
 }
@@ -115,6 +158,9 @@ pub struct SubscriptionStats {
     pub sessions: u64,
     /// Samples dropped because their `seq` went backwards within a session.
     pub backwards: u64,
+    /// Samples withheld because a value `present` marks was not finite (NaN or infinite);
+    /// they count neither as received nor as missed.
+    pub invalid: u64,
 }
 
 /// A subscription to `mti/<device>/raw` or `mti/<device>/filtered`.
@@ -130,6 +176,10 @@ pub struct Subscription<T: ImuSample> {
     /// With `busy_poll`: how long one receive spins before it sleeps on the event (`None`:
     /// spins until a sample arrives or the timeout ends).
     spin_budget: Option<Duration>,
+    /// Withhold samples with non-finite present values (see [`Self::set_reject_invalid`]).
+    reject_invalid: bool,
+    /// Samples withheld as invalid since the last one delivered.
+    invalid_pending: u64,
 }
 
 impl<T: ImuSample> Subscription<T> {
@@ -163,6 +213,8 @@ impl<T: ImuSample> Subscription<T> {
                 0 => None,
                 us => Some(Duration::from_micros(us)),
             },
+            reject_invalid: true,
+            invalid_pending: 0,
         })
     }
 
@@ -178,6 +230,7 @@ impl<T: ImuSample> Subscription<T> {
             missed: self.accounting.missed,
             sessions: self.accounting.sessions,
             backwards: self.accounting.backwards,
+            invalid: self.accounting.invalid,
         }
     }
 
@@ -191,6 +244,14 @@ impl<T: ImuSample> Subscription<T> {
     /// spin_before_sleep_us` sets it.
     pub fn set_spin_before_sleep(&mut self, budget: Option<Duration>) {
         self.spin_budget = budget;
+    }
+
+    /// Whether samples whose present values are not all finite are withheld (the default:
+    /// they are counted in [`SubscriptionStats::invalid`], reported in
+    /// [`Received::invalid_before`] and logged). A recorder that must keep the stream as
+    /// published turns this off.
+    pub fn set_reject_invalid(&mut self, on: bool) {
+        self.reject_invalid = on;
     }
 
     /// The next sample if one is queued, without waiting.
@@ -212,12 +273,27 @@ impl<T: ImuSample> Subscription<T> {
                     continue;
                 }
             };
+            if self.reject_invalid
+                && let Some(field) = sample.payload().nonfinite_field()
+            {
+                self.accounting.reject_received();
+                self.invalid_pending += 1;
+                // the first and then every 1024th: a stream of NaNs must not flood the log
+                if (self.accounting.invalid - 1).is_multiple_of(1024) {
+                    tracing::warn!(service = %self.services.name, session, seq, field,
+                        invalid = self.accounting.invalid,
+                        "withheld a sample with a non-finite value");
+                }
+                continue;
+            }
+            let invalid_before = std::mem::take(&mut self.invalid_pending);
             self.last_sample = Some(Instant::now());
             self.publisher = PublisherState::Up;
             return Ok(Some(Received {
                 sample,
                 missed_before,
                 new_session,
+                invalid_before,
             }));
         }
     }

@@ -40,6 +40,9 @@ pub fn run(common: &Common, args: RecordArgs) -> Result<()> {
     let want_filtered = args.topics.contains(&Topic::Filtered);
     let mut raw = client.subscribe_raw()?;
     let mut filtered = client.subscribe_filtered()?;
+    // a recording keeps the stream as published, non-finite values included
+    raw.set_reject_invalid(false);
+    filtered.set_reject_invalid(false);
     let stop = stop_flag()?;
     let cov = ImuCovariance::from_density(
         driver.noise.gyr.noise_density,
