@@ -362,7 +362,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> TopicPublisher<T> {
     }
 
     /// Writes one sample into a loaned shared-memory slot, sends it and notifies. `fill` may
-    /// set the last fields (such as `publish_ns`) right before the send. Returns how many
+    /// set the last fields (such as `publish_ns`) right before the send, after the loan. Returns how many
     /// subscribers received it.
     ///
     /// Lossless delivery also covers a subscriber that registered but has not connected yet:
@@ -372,8 +372,16 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> TopicPublisher<T> {
     /// it see a repeated `seq`, which they discard and count.
     pub fn publish(&self, sample: T, fill: impl FnOnce(&mut T)) -> Result<usize, TransportError> {
         let mut value = sample;
+        // loan first, so that `fill` (which stamps `publish_ns`) runs right before the send
+        let slot = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| TransportError::iceoryx("loan sample", &self.services.name, e))?;
         fill(&mut value);
-        let mut delivered = self.send(value)?;
+        let mut delivered = slot
+            .write_payload(value)
+            .send()
+            .map_err(|e| TransportError::iceoryx("send sample", &self.services.name, e))?;
         if self.delivery == Delivery::Lossless && delivered < self.subscribers() {
             let registered = self.subscribers();
             if self.gave_up_at.get() != Some(registered) {
