@@ -112,6 +112,24 @@ struct EmulateArgs {
     /// Probability that an MTData2 frame is not sent, 0–1.
     #[arg(long, default_value_t = 0.0)]
     drop_rate: f64,
+    /// Probability that an MTData2 frame has one byte deleted, 0–1.
+    #[arg(long, default_value_t = 0.0)]
+    drop_bytes_rate: f64,
+    /// Probability that a false frame start (FA FF, a plausible MID, a length running into
+    /// the real frame) is written before an MTData2 frame, 0–1.
+    #[arg(long, default_value_t = 0.0)]
+    false_preamble_rate: f64,
+    /// Probability that 1..=--garbage-max random bytes are written before an MTData2
+    /// frame, 0–1.
+    #[arg(long, default_value_t = 0.0)]
+    garbage_rate: f64,
+    /// Most random bytes of one --garbage-rate flood, bytes.
+    #[arg(long, default_value_t = 64)]
+    garbage_max: usize,
+    /// Write every MTData2 frame in two parts 0.2 ms apart, cut at an offset that cycles
+    /// through 1..len-1 over successive frames.
+    #[arg(long)]
+    split_writes: bool,
     /// Deliver in bursts like a USB-serial converter with this latency timer, ms (0: off).
     #[arg(long, default_value_t = 0.0)]
     burst_ms: f64,
@@ -125,8 +143,12 @@ struct EmulateArgs {
     /// Stay unplugged this many seconds, then link a new pty at the same path.
     #[arg(long, default_value_t = 3.0)]
     unplug_for: f64,
-    /// Log every MTData2 frame produced (JSON lines: pc, stf, t_ns, corrupted, dropped,
-    /// unplugged).
+    /// After the first unplug, unplug again every this many seconds (each time for
+    /// --unplug-for): an unplug/replug loop.
+    #[arg(long, requires = "unplug_after")]
+    unplug_every: Option<f64>,
+    /// Log every MTData2 frame produced, once its fate is known (JSON lines: pc, stf, t_ns,
+    /// the faults that hit it, see `mti_driver::emulator`).
     #[arg(long)]
     log_sent: Option<PathBuf>,
     /// Ignore this many GoToConfig while measuring (exercises the driver's Reset fallback).
@@ -215,6 +237,9 @@ fn emulate(cli: &Cli, a: &EmulateArgs) -> Result<()> {
     for (name, p) in [
         ("--corrupt-rate", a.corrupt_rate),
         ("--drop-rate", a.drop_rate),
+        ("--drop-bytes-rate", a.drop_bytes_rate),
+        ("--false-preamble-rate", a.false_preamble_rate),
+        ("--garbage-rate", a.garbage_rate),
     ] {
         if !(0.0..=1.0).contains(&p) {
             bail!("{name} {p}: must be between 0 and 1");
@@ -227,6 +252,16 @@ fn emulate(cli: &Cli, a: &EmulateArgs) -> Result<()> {
     check_range("command line", "--unplug-for", a.unplug_for, 0.0, 1e6)?;
     if let Some(s) = a.unplug_after {
         check_range("command line", "--unplug-after", s, 0.0, 1e6)?;
+    }
+    check_range("command line", "--garbage-max", a.garbage_max, 1, 65_536)?;
+    if let Some(s) = a.unplug_every {
+        check_range("command line", "--unplug-every", s, 0.0, 1e6)?;
+        if s <= a.unplug_for {
+            bail!(
+                "--unplug-every {s}: must be longer than --unplug-for {}",
+                a.unplug_for
+            );
+        }
     }
     if mti_driver::xbus::BaudCode::from_bps(a.baud).is_none() {
         bail!("--baud {}: not a rate of the device", a.baud);
@@ -245,10 +280,16 @@ fn emulate(cli: &Cli, a: &EmulateArgs) -> Result<()> {
             noise: driver.noise,
             corrupt_rate: a.corrupt_rate,
             drop_rate: a.drop_rate,
+            drop_bytes_rate: a.drop_bytes_rate,
+            false_preamble_rate: a.false_preamble_rate,
+            garbage_rate: a.garbage_rate,
+            garbage_max: a.garbage_max,
+            split_writes: a.split_writes,
             burst_ms: a.burst_ms,
             usb_packet: a.usb_packet,
             unplug_after: a.unplug_after,
             unplug_for: a.unplug_for,
+            unplug_every: a.unplug_every,
             log_sent: a.log_sent.clone(),
             ignore_goto_config: a.ignore_goto_config,
             counter_start: a.counter_start,
@@ -260,8 +301,19 @@ fn emulate(cli: &Cli, a: &EmulateArgs) -> Result<()> {
         frames = stats.frames,
         corrupted = stats.corrupted,
         dropped = stats.dropped,
+        byte_dropped = stats.byte_dropped,
         unplugged = stats.unplugged,
+        line_dropped = stats.line_dropped,
+        false_preambles = stats.false_preambles,
+        garbage_bytes = stats.garbage_bytes,
+        split = stats.split,
+        unplugs = stats.unplugs,
+        redraws = stats.redraws,
+        unsettled = stats.unsettled,
+        withdrawn = stats.withdrawn,
         overflow_bytes = stats.overflow_bytes,
+        mismatched_bytes = stats.mismatched_bytes,
+        unread_at_unplug = stats.unread_at_unplug,
         "emulator stopped"
     );
     Ok(())

@@ -8,6 +8,11 @@
 //! phase; a clock error `drift` makes each period last `period / (1 + drift)` of true time,
 //! the same convention as the device's clock: negative is slow), so its beat against the
 //! device's sample clock slides the way a real one does.
+//!
+//! Split writes ([`LinkModel::push_split`]): a frame's second part enters the UART a gap
+//! after the first has left it, and without a converter [`LinkModel::take_due`] never hands
+//! out both parts in one write, so the host reads the frame in two pieces. With a converter
+//! its packets and timer decide the writes, as on a real one.
 
 use std::collections::VecDeque;
 
@@ -30,7 +35,9 @@ pub struct Burst {
 pub struct LinkModel {
     byte_ns: f64,
     uart_free_ns: u64,
-    queue: VecDeque<(u64, Vec<u8>)>,
+    /// Bytes in flight: when their last byte leaves the UART (ns), the bytes, and for the
+    /// second part of a split write the gap (ns) it keeps after the write before it.
+    queue: VecDeque<(u64, Vec<u8>, u64)>,
     burst: Option<Burst>,
     tick: u64,
     buffer: Vec<u8>,
@@ -63,11 +70,23 @@ impl LinkModel {
     /// Queues `bytes` for sending from `at_ns` on (after what is already in the UART); returns
     /// when the last byte leaves the UART, ns.
     pub fn push(&mut self, at_ns: u64, bytes: Vec<u8>) -> u64 {
+        self.push_with_gap(at_ns, bytes, 0)
+    }
+
+    fn push_with_gap(&mut self, at_ns: u64, bytes: Vec<u8>, gap_ns: u64) -> u64 {
         let start = at_ns.max(self.uart_free_ns);
         let done = start + (bytes.len() as f64 * self.byte_ns) as u64;
         self.uart_free_ns = done;
-        self.queue.push_back((done, bytes));
+        self.queue.push_back((done, bytes, gap_ns));
         done
+    }
+
+    /// Queues `first`, then `second` starting `gap_ns` after the last byte of `first` left
+    /// the UART; without a converter the two are delivered in separate writes at least
+    /// `gap_ns` apart. Returns when the last byte leaves the UART, ns.
+    pub fn push_split(&mut self, at_ns: u64, first: Vec<u8>, second: Vec<u8>, gap_ns: u64) -> u64 {
+        let done = self.push(at_ns, first);
+        self.push_with_gap(done + gap_ns, second, gap_ns.max(1))
     }
 
     fn tick_ns(b: &Burst, tick: u64) -> u64 {
@@ -76,7 +95,7 @@ impl LinkModel {
 
     /// The next instant (ns) at which [`take_due`](Self::take_due) may deliver something.
     pub fn next_due(&self) -> Option<u64> {
-        let front = self.queue.front().map(|(t, _)| *t);
+        let front = self.queue.front().map(|(t, _, _)| *t);
         match &self.burst {
             None => front,
             Some(b) => {
@@ -90,14 +109,20 @@ impl LinkModel {
         }
     }
 
-    /// The bytes the host receives at `now_ns`.
+    /// The bytes the host receives at `now_ns`, as one write. Without a converter a write
+    /// ends before the second part of a split write, which is then held until its gap after
+    /// `now_ns` has passed.
     pub fn take_due(&mut self, now_ns: u64) -> Vec<u8> {
         let mut out = Vec::new();
         let Some(b) = self.burst else {
-            while let Some((t, _)) = self.queue.front()
+            while let Some((t, _, gap)) = self.queue.front_mut()
                 && *t <= now_ns
             {
-                if let Some((_, bytes)) = self.queue.pop_front() {
+                if *gap > 0 && !out.is_empty() {
+                    *t = (*t).max(now_ns + *gap);
+                    break;
+                }
+                if let Some((_, bytes, _)) = self.queue.pop_front() {
                     out.extend_from_slice(&bytes);
                 }
             }
@@ -105,11 +130,15 @@ impl LinkModel {
         };
         // Replay converter events in time order up to now: arrivals and timer ticks.
         loop {
-            let arrival = self.queue.front().map(|(t, _)| *t).filter(|t| *t <= now_ns);
+            let arrival = self
+                .queue
+                .front()
+                .map(|(t, _, _)| *t)
+                .filter(|t| *t <= now_ns);
             let tick = Self::tick_ns(&b, self.tick);
             match arrival {
                 Some(a) if a < tick || tick > now_ns => {
-                    if let Some((_, bytes)) = self.queue.pop_front() {
+                    if let Some((_, bytes, _)) = self.queue.pop_front() {
                         self.buffer.extend_from_slice(&bytes);
                     }
                     if b.packet > 0 && self.buffer.len() >= b.packet {
@@ -172,5 +201,27 @@ mod tests {
             "{}",
             t(1000) - t(0)
         );
+    }
+
+    #[test]
+    fn split_parts_go_in_separate_writes() {
+        let mut l = LinkModel::new(1_000_000, None); // 10 µs per byte
+        // part 1 leaves at 30 µs, part 2 starts 200 µs later and leaves at 250 µs
+        assert_eq!(l.push_split(0, vec![1; 3], vec![2; 2], 200_000), 250_000);
+        l.push(0, vec![3; 1]); // behind part 2: 260 µs
+        assert_eq!(l.take_due(30_000), vec![1; 3]);
+        assert!(l.take_due(100_000).is_empty());
+        // a late wake-up: everything is due, but part 2 waits its gap after part 1's write
+        let mut m = l.clone();
+        assert_eq!(l.take_due(250_000), vec![2, 2]);
+        assert_eq!(l.take_due(260_000), vec![3]);
+        let mut late = LinkModel::new(1_000_000, None);
+        late.push_split(0, vec![1; 3], vec![2; 2], 200_000);
+        assert_eq!(late.take_due(1_000_000), vec![1; 3]);
+        assert_eq!(late.next_due(), Some(1_200_000));
+        assert!(late.take_due(1_100_000).is_empty());
+        assert_eq!(late.take_due(1_200_000), vec![2, 2]);
+        m.clear();
+        assert_eq!(m.next_due(), None);
     }
 }

@@ -11,27 +11,57 @@
 //! driver nor delivers bytes, as a real line would give only garbage. So probing and
 //! SetBaudrate + Reset behave as with a device.
 //!
-//! Unplug (`--unplug-after S --unplug-for S`, once): the pty is closed and the symlink
-//! removed, then a new pty is linked at the same path. The device stays powered meanwhile
+//! Unplug (`--unplug-after S --unplug-for S`, again every `--unplug-every S` if given): the
+//! cable is pulled: what is still in the UART or converter is lost and nothing more is
+//! written; what already reached the host's tty is left for the host to read (up to
+//! [`DRAIN_TIMEOUT_NS`]); then the pty is closed and the symlink removed, and after
+//! `--unplug-for` a new pty is linked at the same path. The device stays powered meanwhile
 //! (it keeps measuring, its PacketCounter keeps counting), as when the cable between the
 //! host and a separately powered IMU is pulled, so the gap is exactly measurable.
 //!
-//! `--log-sent FILE`: one JSON object per MTData2 frame the device produced:
-//! `{"pc":…, "stf":…, "t_ns":…, "corrupted":…, "dropped":…, "unplugged":…}` where `t_ns` is
-//! the true sample instant (`CLOCK_MONOTONIC` ns).
+//! Line faults, drawn per MTData2 frame ([`faults`]): `--drop-rate` (the frame is not sent),
+//! `--corrupt-rate` (one byte changed), `--drop-bytes-rate` (one byte deleted),
+//! `--false-preamble-rate` (a false frame start before it whose claimed length runs into
+//! it), `--garbage-rate`/`--garbage-max` (1…N random bytes before it), `--split-writes`
+//! (the frame is written in two parts, [`SPLIT_GAP_NS`] apart, cut at an offset that cycles
+//! through 1…len−1 over successive frames; with `--burst-ms` the converter's packets and
+//! timer make the writes, see [`link`]). Fault content is drawn so that a conforming decoder
+//! gets every intact frame and nothing else, with counts known exactly; the rare damage that
+//! could not be kept unambiguous is withdrawn and the frame logged intact ([`faults`]).
+//! Bytes the pty does not take (a host that stops reading for a second or more) void that
+//! promise for the frames right after them.
+//!
+//! `--log-sent FILE`: one JSON object per MTData2 frame the device produced, in order,
+//! written once its fate is known (the host read it, or it was lost):
+//! `{"pc":…, "stf":…, "t_ns":…, "corrupted":…, "dropped":…, "byte_dropped":…,
+//! "unplugged":…, "line_dropped":…, "garbage":…, "false_preamble":…, "split":…,
+//! "skipped_bytes":…, "bad_checksums":…, "bad_headers":…, "unread":…}`. `t_ns` is the true
+//! sample instant (`CLOCK_MONOTONIC` ns). The frame did not reach the host intact when any
+//! of `corrupted`, `dropped` (not sent), `byte_dropped`, `unplugged` (produced while
+//! unplugged, in flight when the cable was pulled, or produced after a replug before the
+//! host took the device out of measurement to set it up again) or `line_dropped` (bytes the
+//! pty did not take, or sent while the host's port ran at another speed) is true; otherwise
+//! it is clean and a conforming host gets it. `garbage` and `false_preamble` are the bytes
+//! written before it (not frames), `split` the offset it was cut at (0: not split);
+//! `skipped_bytes`, `bad_checksums`, `bad_headers` are what a conforming decoder counts
+//! while it reads this write (and what it resolves of the ones before). `unread`: the
+//! emulator stopped before the host read it.
 
+pub mod faults;
 pub mod link;
 pub mod mti10;
 pub mod pty;
 
 use crate::sim::{NoiseConfig, Profile, SimConfig, Simulator};
 use crate::xbus::{DataType, FrameDecoder, Message, MtData2, OutputSetting, PacketValue};
+use faults::{FrameFaults, Injector};
 use link::{Burst, LinkModel};
 use mti_schemas::time::monotonic_ns;
 use mti10::{Action, Mti10, State};
 use pty::{Link, Pty};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use std::collections::VecDeque;
 use std::io::Write;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -58,6 +88,16 @@ pub struct EmulatorConfig {
     pub corrupt_rate: f64,
     /// Probability that an MTData2 frame is not sent (0–1).
     pub drop_rate: f64,
+    /// Probability that an MTData2 frame has one of its bytes deleted (0–1).
+    pub drop_bytes_rate: f64,
+    /// Probability that a false frame start is written before an MTData2 frame (0–1).
+    pub false_preamble_rate: f64,
+    /// Probability that random bytes are written before an MTData2 frame (0–1).
+    pub garbage_rate: f64,
+    /// Most random bytes written at once, bytes (at least 1).
+    pub garbage_max: usize,
+    /// Write every MTData2 frame in two parts, cut at an offset cycling through 1…len−1.
+    pub split_writes: bool,
     /// USB-serial converter latency timer, ms (0: no converter, each frame arrives when
     /// its last byte is on the line).
     pub burst_ms: f64,
@@ -67,6 +107,9 @@ pub struct EmulatorConfig {
     pub unplug_after: Option<f64>,
     /// Stay unplugged this long, s.
     pub unplug_for: f64,
+    /// After the first unplug, unplug again this often, s (measured from one unplug to the
+    /// next; `None`: once).
+    pub unplug_every: Option<f64>,
     /// Where to log the frames sent (JSON lines).
     pub log_sent: Option<PathBuf>,
     /// Ignore this many GoToConfig while measuring (to exercise the Reset fallback).
@@ -110,10 +153,107 @@ pub struct EmulatorStats {
     pub corrupted: u64,
     /// Of those, not sent.
     pub dropped: u64,
-    /// Of those, produced while unplugged.
+    /// Of those, lost to an unplug (see the module docs).
     pub unplugged: u64,
+    /// Of those, with one byte deleted.
+    pub byte_dropped: u64,
+    /// Of those, with bytes the pty did not take.
+    pub line_dropped: u64,
+    /// False frame starts written.
+    pub false_preambles: u64,
+    /// Random bytes written, bytes.
+    pub garbage_bytes: u64,
+    /// Frames written in two parts.
+    pub split: u64,
+    /// Times the cable was pulled.
+    pub unplugs: u64,
+    /// Fault contents drawn again (see [`faults`]).
+    pub redraws: u64,
+    /// Writes for which no draw met the rules of [`faults`] (should be 0).
+    pub unsettled: u64,
+    /// Damaged frames sent intact instead (see [`faults`]).
+    pub withdrawn: u64,
     /// Bytes the pty did not take (its queue was full).
     pub overflow_bytes: u64,
+    /// Bytes not delivered because the host's port ran at another speed.
+    pub mismatched_bytes: u64,
+    /// Bytes the host had not read when the pty was closed at an unplug.
+    pub unread_at_unplug: u64,
+}
+
+/// Gap between the two parts of a split write, ns.
+pub const SPLIT_GAP_NS: u64 = 200_000;
+/// How long an unplug waits at most for the host to read what reached its tty, ns.
+pub const DRAIN_TIMEOUT_NS: u64 = 500_000_000;
+/// An unplug closes the pty once the host's queue has been empty and nothing was written for
+/// this long, ns.
+const DRAIN_QUIET_NS: u64 = 20_000_000;
+
+/// Whether the cable is in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Plug {
+    /// Connected.
+    In,
+    /// Pulled at `since` (ns): nothing is written, the host reads what it has; the pty closes
+    /// when it has (or at `since` + [`DRAIN_TIMEOUT_NS`]).
+    Draining { since: u64 },
+    /// Out; a new pty at `replug_at` (ns).
+    Out { replug_at: u64 },
+}
+
+/// One line of the sent-frames log.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+struct Record {
+    pc: u16,
+    stf: u32,
+    t_ns: u64,
+    corrupted: bool,
+    dropped: bool,
+    byte_dropped: bool,
+    unplugged: bool,
+    line_dropped: bool,
+    garbage: usize,
+    false_preamble: usize,
+    split: usize,
+    skipped_bytes: u64,
+    bad_checksums: u64,
+    bad_headers: u64,
+    unread: bool,
+}
+
+impl Record {
+    fn json(&self) -> String {
+        format!(
+            "{{\"pc\":{},\"stf\":{},\"t_ns\":{},\"corrupted\":{},\"dropped\":{},\
+             \"byte_dropped\":{},\"unplugged\":{},\"line_dropped\":{},\"garbage\":{},\
+             \"false_preamble\":{},\"split\":{},\"skipped_bytes\":{},\"bad_checksums\":{},\
+             \"bad_headers\":{},\"unread\":{}}}\n",
+            self.pc,
+            self.stf,
+            self.t_ns,
+            self.corrupted,
+            self.dropped,
+            self.byte_dropped,
+            self.unplugged,
+            self.line_dropped,
+            self.garbage,
+            self.false_preamble,
+            self.split,
+            self.skipped_bytes,
+            self.bad_checksums,
+            self.bad_headers,
+            self.unread
+        )
+    }
+}
+
+/// A frame whose fate is not known yet: its bytes are `start..end` of what was pushed to the
+/// line on this connection (empty if none were).
+#[derive(Debug, Clone, Copy)]
+struct Pending {
+    rec: Record,
+    start: u64,
+    end: u64,
 }
 
 struct Connected {
@@ -138,6 +278,21 @@ struct Emulator {
     stats: EmulatorStats,
     speed_ok: bool,
     speed_checked_ns: u64,
+    plug: Plug,
+    injector: Injector,
+    /// Frames written in two parts so far (their cut cycles with it).
+    split_count: u64,
+    /// Bytes pushed to the line on this connection.
+    pushed: u64,
+    /// Bytes taken from the line for the pty on this connection (written or lost).
+    offered: u64,
+    /// When bytes were last written to the pty, ns.
+    last_write_ns: u64,
+    pending: VecDeque<Pending>,
+    /// This connection follows an unplug.
+    replugged: bool,
+    /// The host has taken the device out of measurement since this connection began.
+    listening: bool,
 }
 
 impl Emulator {
@@ -167,6 +322,119 @@ impl Emulator {
         self.conn = Some(Connected { pty, _link: link });
         self.decoder.clear();
         self.speed_checked_ns = 0;
+        self.plug = Plug::In;
+        self.injector.reset();
+        self.pushed = 0;
+        self.offered = 0;
+        Ok(())
+    }
+
+    /// Bytes offered to the pty on this connection that the host has read (or that were
+    /// lost on the way).
+    fn read_upto(&self) -> u64 {
+        let queued = self
+            .conn
+            .as_ref()
+            .and_then(|c| c.pty.slave_queued())
+            .unwrap_or(0);
+        self.offered.saturating_sub(queued as u64)
+    }
+
+    /// Logs the frames at the front whose fate is known.
+    fn confirm(&mut self) -> Result<(), EmulatorError> {
+        if self.pending.is_empty() {
+            return Ok(());
+        }
+        let upto = self.read_upto();
+        while let Some(p) = self.pending.front()
+            && p.end <= upto
+        {
+            let rec = p.rec;
+            self.pending.pop_front();
+            self.write_record(&rec)?;
+        }
+        Ok(())
+    }
+
+    /// Logs every pending frame: those not read by `upto` get `unplugged` (at an unplug) or
+    /// `unread` (at the end).
+    fn settle_pending(&mut self, upto: u64, unplug: bool) -> Result<(), EmulatorError> {
+        while let Some(mut p) = self.pending.pop_front() {
+            if p.end > upto {
+                if unplug {
+                    if !p.rec.unplugged {
+                        self.stats.unplugged += 1;
+                    }
+                    p.rec.unplugged = true;
+                } else {
+                    p.rec.unread = true;
+                }
+            }
+            self.write_record(&p.rec)?;
+        }
+        Ok(())
+    }
+
+    fn write_record(&mut self, rec: &Record) -> Result<(), EmulatorError> {
+        if let Some(log) = self.log.as_mut()
+            && let Err(source) = log.write_all(rec.json().as_bytes())
+        {
+            let path = self.cfg.log_sent.clone().unwrap_or_default();
+            return Err(EmulatorError::Log { path, source });
+        }
+        Ok(())
+    }
+
+    /// The cable is pulled at `now`: what is in the UART and converter is lost.
+    fn unplug(&mut self, now: u64) {
+        tracing::info!(for_s = self.cfg.unplug_for, "unplugged");
+        self.plug = Plug::Draining { since: now };
+        self.stats.unplugs += 1;
+        self.line.clear();
+        let offered = self.offered;
+        for p in self.pending.iter_mut().filter(|p| p.end > offered) {
+            if !p.rec.unplugged {
+                self.stats.unplugged += 1;
+            }
+            p.rec.unplugged = true;
+        }
+    }
+
+    /// While unplugging: closes the pty once the host has read what reached it.
+    fn drain(&mut self, now: u64) -> Result<(), EmulatorError> {
+        let Plug::Draining { since } = self.plug else {
+            return Ok(());
+        };
+        let queued = self
+            .conn
+            .as_ref()
+            .and_then(|c| c.pty.slave_queued())
+            .unwrap_or(0);
+        let quiet = now.saturating_sub(self.last_write_ns.max(since)) >= DRAIN_QUIET_NS;
+        if !(queued == 0 && quiet) && now < since + DRAIN_TIMEOUT_NS {
+            return Ok(());
+        }
+        if queued > 0 {
+            tracing::warn!(
+                bytes = queued,
+                "the host did not read what reached its tty before the unplug; lost"
+            );
+            self.stats.unread_at_unplug += queued as u64;
+        }
+        let upto = self.offered.saturating_sub(queued as u64);
+        self.settle_pending(upto, true)?;
+        self.conn = None;
+        let replug_at = (since + (self.cfg.unplug_for * 1e9) as u64).max(now);
+        self.plug = Plug::Out { replug_at };
+        tracing::debug!(waited_ms = (now - since) / 1_000_000, "pty closed");
+        Ok(())
+    }
+
+    fn replug(&mut self) -> Result<(), EmulatorError> {
+        self.open_pty()?;
+        self.replugged = true;
+        self.listening = self.dev.state != State::Measurement;
+        tracing::info!("plugged in again");
         Ok(())
     }
 
@@ -198,9 +466,17 @@ impl Emulator {
         for a in actions {
             match a {
                 Action::Send(m) => {
+                    if self.plug != Plug::In {
+                        continue; // the cable is out
+                    }
                     tracing::debug!(message = m.name(), "sending");
                     let bytes = m.to_frame()?;
-                    self.line.push(now, bytes);
+                    let w = self.injector.message(&bytes, &mut self.rng);
+                    self.stats.garbage_bytes += w.garbage as u64;
+                    self.stats.redraws += u64::from(w.redraws);
+                    self.stats.unsettled += u64::from(w.unsettled);
+                    self.pushed += w.bytes.len() as u64;
+                    self.line.push(now, w.bytes);
                 }
                 Action::Reboot => {
                     tracing::info!("reset");
@@ -211,6 +487,7 @@ impl Emulator {
         }
         if self.dev.state != State::Measurement {
             self.next_tick = None;
+            self.listening = true;
         }
         Ok(())
     }
@@ -239,7 +516,7 @@ impl Emulator {
             if n == 0 {
                 return Ok(());
             }
-            if !self.speed_matches(now) {
+            if self.plug != Plug::In || !self.speed_matches(now) {
                 continue; // at another speed the bytes are noise
             }
             self.decoder.push(buf.get(..n).unwrap_or_default());
@@ -324,48 +601,134 @@ impl Emulator {
             if t_ns > now {
                 break;
             }
-            let (mut frame, pc, stf) = self.sample_frame(tick)?;
+            let (frame, pc, stf) = self.sample_frame(tick)?;
             self.next_tick = Some(tick + self.period_ticks());
-            let dropped = self.rng.random::<f64>() < self.cfg.drop_rate;
-            let corrupted = !dropped && self.rng.random::<f64>() < self.cfg.corrupt_rate;
-            if corrupted {
-                let i = self.rng.random_range(0..frame.len());
-                let x: u8 = self.rng.random_range(1..=255);
-                if let Some(b) = frame.get_mut(i) {
-                    *b ^= x;
+            let rng = &mut self.rng;
+            let dropped = rng.random::<f64>() < self.cfg.drop_rate;
+            let corrupted = !dropped && rng.random::<f64>() < self.cfg.corrupt_rate;
+            let byte_dropped = !dropped && chance(rng, self.cfg.drop_bytes_rate);
+            let false_preamble = !dropped && chance(rng, self.cfg.false_preamble_rate);
+            let garbage = if !dropped && chance(rng, self.cfg.garbage_rate) {
+                rng.random_range(1..=self.cfg.garbage_max.max(1))
+            } else {
+                0
+            };
+            let cut_off = self.plug != Plug::In;
+            let mut rec = Record {
+                pc,
+                stf,
+                t_ns,
+                corrupted,
+                dropped,
+                byte_dropped,
+                unplugged: cut_off || (self.replugged && !self.listening),
+                ..Record::default()
+            };
+            let start = self.pushed;
+            if !dropped && !cut_off {
+                let faults = FrameFaults {
+                    corrupt: corrupted,
+                    drop_byte: byte_dropped,
+                    false_preamble,
+                    garbage,
+                };
+                let w = self.injector.frame(&frame, faults, &mut self.rng);
+                if w.corrupted != corrupted || w.byte_dropped != byte_dropped {
+                    self.stats.withdrawn += 1;
+                    tracing::debug!(pc, "damage withdrawn: it would hide later frames");
+                }
+                rec.corrupted = w.corrupted;
+                rec.byte_dropped = w.byte_dropped;
+                rec.garbage = w.garbage;
+                rec.false_preamble = w.false_preamble;
+                rec.skipped_bytes = w.skipped;
+                rec.bad_checksums = w.bad_checksums;
+                rec.bad_headers = w.bad_headers;
+                self.stats.false_preambles += u64::from(w.false_preamble > 0);
+                self.stats.garbage_bytes += w.garbage as u64;
+                self.stats.redraws += u64::from(w.redraws);
+                if w.unsettled {
+                    self.stats.unsettled += 1;
+                    tracing::warn!(pc, "no fault draw left the stream unambiguous");
+                }
+                self.pushed += w.bytes.len() as u64;
+                let frame_len = w.bytes.len() - w.frame_start;
+                if self.cfg.split_writes && frame_len >= 2 {
+                    let k = 1 + (self.split_count % (frame_len as u64 - 1)) as usize;
+                    self.split_count += 1;
+                    self.stats.split += 1;
+                    rec.split = k;
+                    let mut first = w.bytes;
+                    let second = first.split_off(w.frame_start + k);
+                    self.line.push_split(t_ns, first, second, SPLIT_GAP_NS);
+                } else {
+                    self.line.push(t_ns, w.bytes);
                 }
             }
-            let unplugged = self.conn.is_none();
             self.stats.frames += 1;
-            self.stats.corrupted += u64::from(corrupted);
+            self.stats.corrupted += u64::from(rec.corrupted);
             self.stats.dropped += u64::from(dropped);
-            self.stats.unplugged += u64::from(unplugged);
-            if !dropped && !unplugged {
-                self.line.push(t_ns, frame);
-            }
-            if let Some(log) = self.log.as_mut() {
-                let line = format!(
-                    "{{\"pc\":{pc},\"stf\":{stf},\"t_ns\":{t_ns},\"corrupted\":{corrupted},\"dropped\":{dropped},\"unplugged\":{unplugged}}}\n"
-                );
-                let r = log.write_all(line.as_bytes());
-                if let (Err(source), Some(path)) = (r, self.cfg.log_sent.clone()) {
-                    return Err(EmulatorError::Log { path, source });
-                }
-            }
+            self.stats.byte_dropped += u64::from(rec.byte_dropped);
+            self.stats.unplugged += u64::from(rec.unplugged);
+            self.pending.push_back(Pending {
+                rec,
+                start,
+                end: self.pushed,
+            });
         }
         Ok(())
     }
 
-    fn deliver(&mut self, now: u64) {
-        let bytes = self.line.take_due(now);
-        if bytes.is_empty() || !self.speed_matches(now) {
-            return;
-        }
-        if let Some(c) = &self.conn {
-            let n = c.pty.write(&bytes).unwrap_or(0);
-            self.stats.overflow_bytes += (bytes.len() - n.min(bytes.len())) as u64;
+    /// Marks the frames whose bytes `a..b` (of this connection's stream) did not reach the
+    /// host.
+    fn lost(&mut self, a: u64, b: u64) {
+        for p in self
+            .pending
+            .iter_mut()
+            .filter(|p| p.start < b && p.end > a && p.start < p.end)
+        {
+            if !p.rec.line_dropped {
+                self.stats.line_dropped += 1;
+            }
+            p.rec.line_dropped = true;
         }
     }
+
+    fn deliver(&mut self, now: u64) {
+        if self.plug != Plug::In {
+            return;
+        }
+        loop {
+            let bytes = self.line.take_due(now);
+            if bytes.is_empty() {
+                return;
+            }
+            let start = self.offered;
+            let len = bytes.len() as u64;
+            self.offered += len;
+            let n = if self.speed_matches(now) {
+                let n = self
+                    .conn
+                    .as_ref()
+                    .map_or(0, |c| c.pty.write(&bytes).unwrap_or(0));
+                self.stats.overflow_bytes += len - (n as u64).min(len);
+                n as u64
+            } else {
+                self.stats.mismatched_bytes += len;
+                0
+            };
+            if n < len {
+                self.lost(start + n, start + len);
+            }
+            self.last_write_ns = now;
+        }
+    }
+}
+
+/// A draw with probability `p`; none is made when `p` is 0, so a seed gives the same draws
+/// as before a fault option existed as long as it is off.
+fn chance(rng: &mut ChaCha8Rng, p: f64) -> bool {
+    p > 0.0 && rng.random::<f64>() < p
 }
 
 fn wait(fd: Option<libc::c_int>, until_ns: u64) {
@@ -437,30 +800,36 @@ pub fn run(cfg: EmulatorConfig, stop: &AtomicBool) -> Result<EmulatorStats, Emul
         stats: EmulatorStats::default(),
         speed_ok: true,
         speed_checked_ns: 0,
+        plug: Plug::In,
+        injector: Injector::new(),
+        split_count: 0,
+        pushed: 0,
+        offered: 0,
+        last_write_ns: 0,
+        pending: VecDeque::new(),
+        replugged: false,
+        listening: true,
         cfg,
     };
     e.open_pty()?;
     let start = now;
     let mut unplug_at = e.cfg.unplug_after.map(|s| start + (s * 1e9) as u64);
-    let mut replug_at: Option<u64> = None;
     let mut last_flush = now;
     while !stop.load(Ordering::Relaxed) {
         let now = monotonic_ns();
         if let Some(t) = unplug_at
             && now >= t
         {
-            tracing::info!(for_s = e.cfg.unplug_for, "unplugged");
-            e.conn = None;
-            e.line.clear();
-            unplug_at = None;
-            replug_at = Some(now + (e.cfg.unplug_for * 1e9) as u64);
+            if e.plug == Plug::In {
+                e.unplug(now);
+            }
+            unplug_at = e.cfg.unplug_every.map(|s| t + (s * 1e9) as u64);
         }
-        if let Some(t) = replug_at
-            && now >= t
+        e.drain(now)?;
+        if let Plug::Out { replug_at } = e.plug
+            && now >= replug_at
         {
-            replug_at = None;
-            e.open_pty()?;
-            tracing::info!("plugged in again");
+            e.replug()?;
         }
         let baud_before = e.dev.baud;
         let actions = e.dev.tick(now);
@@ -471,6 +840,7 @@ pub fn run(cfg: EmulatorConfig, stop: &AtomicBool) -> Result<EmulatorStats, Emul
         e.read_input(now)?;
         e.produce_samples(now)?;
         e.deliver(now);
+        e.confirm()?;
         if now - last_flush > 100_000_000 {
             last_flush = now;
             if let Some(l) = e.log.as_mut() {
@@ -482,7 +852,11 @@ pub fn run(cfg: EmulatorConfig, stop: &AtomicBool) -> Result<EmulatorStats, Emul
             e.line.next_due(),
             e.dev.next_timer(),
             unplug_at,
-            replug_at,
+            match e.plug {
+                Plug::In => (!e.pending.is_empty()).then_some(now + 10_000_000),
+                Plug::Draining { .. } => Some(now + 2_000_000),
+                Plug::Out { replug_at } => Some(replug_at),
+            },
         ]
         .into_iter()
         .flatten()
@@ -490,6 +864,8 @@ pub fn run(cfg: EmulatorConfig, stop: &AtomicBool) -> Result<EmulatorStats, Emul
         .unwrap_or(now + 50_000_000);
         wait(e.conn.as_ref().map(|c| c.pty.master_fd()), next);
     }
+    let upto = e.read_upto();
+    e.settle_pending(upto, false)?;
     if let (Some(l), Some(path)) = (e.log.as_mut(), e.cfg.log_sent.clone()) {
         l.flush()
             .map_err(|source| EmulatorError::Log { path, source })?;

@@ -92,6 +92,15 @@ impl Pty {
         (rc == 0).then_some(t.c_ospeed)
     }
 
+    /// Bytes written towards the driver that it has not read yet (the slave's input queue),
+    /// bytes; `None` if unknown.
+    pub fn slave_queued(&self) -> Option<usize> {
+        let mut n: libc::c_int = 0;
+        // SAFETY: FIONREAD writes one int into the valid, exclusively borrowed `n`.
+        let rc = unsafe { libc::ioctl(self.slave.as_raw_fd(), libc::FIONREAD, &mut n) };
+        (rc == 0).then(|| usize::try_from(n).unwrap_or(0))
+    }
+
     /// Reads what the driver wrote (non-blocking): bytes read, 0 when none.
     pub fn read(&self, buf: &mut [u8]) -> io::Result<usize> {
         // SAFETY: read writes at most `buf.len()` bytes into `buf`.

@@ -1,0 +1,623 @@
+//! The serial fault matrix (issue 8, acceptance 3): the real `mti-driver emulate --pty`
+//! injects every serial-line fault it has, the real `mti-driver --source serial` reads it, a
+//! client in this process records every raw sample published. Asserted per run: no panic,
+//! every frame the emulator logged as clean was published, nothing else was (matched by
+//! PacketCounter and SampleTimeFine, in order, `seq` without a gap), and the driver's
+//! counters equal what was injected:
+//! - `lost_frames` = the frames between the first and the last published sample that were
+//!   not clean (dropped, corrupted, a byte deleted, lost to an unplug), exactly, and so are
+//!   the PacketCounter gaps;
+//! - without unplugs, `bad_checksums`, `bad_headers` and `bytes_skipped` equal what a
+//!   conforming decoder counts over the bytes written (the emulator logs it per frame)
+//!   up to the last published frame, plus at most what was written after it;
+//! - with unplugs, those counts are at least what was written on the frames that got
+//!   through, `reconnects` = the unplugs, and every outage is exactly one PacketCounter gap.
+//!
+//! Runs: line faults at 400 Hz for 20 s; floods of garbage at 200 Hz for 12 s; an
+//! unplug/replug loop with the line faults on for 18 s. About 25 s each, run side by side.
+
+use anyhow::{Context, Result, bail, ensure};
+use mti_schemas::RawImuSample;
+use mti_tests::{Instance, Proc};
+use std::collections::{BTreeSet, HashMap};
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+/// One frame the emulator produced: a line of its `--log-sent`.
+#[derive(Debug, Clone, Copy, Default)]
+struct Sent {
+    pc: u16,
+    stf: u32,
+    t_ns: u64,
+    corrupted: bool,
+    dropped: bool,
+    byte_dropped: bool,
+    unplugged: bool,
+    line_dropped: bool,
+    garbage: u64,
+    false_preamble: u64,
+    split: u64,
+    skipped_bytes: u64,
+    bad_checksums: u64,
+    bad_headers: u64,
+    unread: bool,
+}
+
+impl Sent {
+    /// Reached the host intact: a conforming driver publishes it.
+    fn clean(&self) -> bool {
+        !(self.corrupted
+            || self.dropped
+            || self.byte_dropped
+            || self.unplugged
+            || self.line_dropped)
+    }
+
+    /// What a conforming decoder counted for this write: bytes skipped, bad checksums, bad
+    /// headers.
+    fn counts(&self) -> [u64; 3] {
+        [self.skipped_bytes, self.bad_checksums, self.bad_headers]
+    }
+}
+
+fn read_sent(path: &Path) -> Result<Vec<Sent>> {
+    let text = std::fs::read_to_string(path).context("reading the sent-frames log")?;
+    text.lines()
+        .enumerate()
+        .map(|(i, l)| {
+            let v: serde_json::Value =
+                serde_json::from_str(l).with_context(|| format!("log line {}: {l}", i + 1))?;
+            let u = |k: &str| {
+                v[k].as_u64()
+                    .with_context(|| format!("log line {}: no number {k}: {l}", i + 1))
+            };
+            let b = |k: &str| {
+                v[k].as_bool()
+                    .with_context(|| format!("log line {}: no bool {k}: {l}", i + 1))
+            };
+            Ok(Sent {
+                pc: u16::try_from(u("pc")?)?,
+                stf: u32::try_from(u("stf")?)?,
+                t_ns: u("t_ns")?,
+                corrupted: b("corrupted")?,
+                dropped: b("dropped")?,
+                byte_dropped: b("byte_dropped")?,
+                unplugged: b("unplugged")?,
+                line_dropped: b("line_dropped")?,
+                garbage: u("garbage")?,
+                false_preamble: u("false_preamble")?,
+                split: u("split")?,
+                skipped_bytes: u("skipped_bytes")?,
+                bad_checksums: u("bad_checksums")?,
+                bad_headers: u("bad_headers")?,
+                unread: b("unread")?,
+            })
+        })
+        .collect()
+}
+
+struct Run {
+    samples: Vec<RawImuSample>,
+    sent: Vec<Sent>,
+    driver_log: String,
+    emulator_log: String,
+}
+
+fn stop(p: &mut Proc) -> Result<()> {
+    p.signal(libc::SIGTERM);
+    let code = p.wait_exit(Duration::from_secs(5))?;
+    ensure!(code == Some(0), "exit {code:?}: {}", p.log_text());
+    Ok(())
+}
+
+/// Starts the emulator (seed `seed`, `emu` options) and the driver at 921600 Bd and `rate`
+/// Hz, records every raw sample for `secs`, stops the driver, then the emulator.
+fn run(seed: u64, emu: &[&str], rate: u32, secs: f64) -> Result<Run> {
+    let inst = Instance::new("")?;
+    let link = inst.dir().join("tty");
+    let sent = inst.dir().join("sent.jsonl");
+    let (link_s, sent_s, seed_s) = (
+        link.display().to_string(),
+        sent.display().to_string(),
+        seed.to_string(),
+    );
+    let mut args = vec![
+        "emulate",
+        "--pty",
+        &link_s,
+        "--log-sent",
+        &sent_s,
+        "--seed",
+        &seed_s,
+        "--baud",
+        "921600",
+    ];
+    args.extend_from_slice(emu);
+    let mut emulator = inst.spawn("mti-driver", &args)?;
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while std::fs::symlink_metadata(&link).is_err() {
+        ensure!(
+            Instant::now() < deadline,
+            "the emulator made no link: {}",
+            emulator.log_text()
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let client = inst.client()?;
+    let mut sub = client.subscribe_raw()?;
+    // Record what was published, even a sample with a non-finite value.
+    sub.set_reject_invalid(false);
+    let rate_s = rate.to_string();
+    let mut drv = inst.spawn(
+        "mti-driver",
+        &[
+            "--source", "serial", "--port", &link_s, "--baud", "921600", "--rate", &rate_s,
+        ],
+    )?;
+    let mut samples = Vec::new();
+    let end = Instant::now() + Duration::from_secs_f64(secs);
+    while Instant::now() < end {
+        if let Some(s) = sub.recv_timeout(Duration::from_millis(100))? {
+            samples.push(*s);
+        }
+    }
+    stop(&mut drv)?;
+    while let Some(s) = sub.try_recv()? {
+        samples.push(*s);
+    }
+    stop(&mut emulator)?;
+    Ok(Run {
+        samples,
+        sent: read_sent(&sent)?,
+        driver_log: drv.log_text(),
+        emulator_log: emulator.log_text(),
+    })
+}
+
+/// The number after `key=` in the driver's final `serial source stopped` line.
+fn final_count(log: &str, key: &str) -> Result<u64> {
+    count_in(log, "serial source stopped", key)
+}
+
+/// The number after `key=` in the last line of `log` that holds `marker`.
+fn count_in(log: &str, marker: &str, key: &str) -> Result<u64> {
+    let line = log
+        .lines()
+        .rev()
+        .find(|l| l.contains(marker))
+        .with_context(|| format!("no `{marker}` line in:\n{log}"))?;
+    let pat = format!(" {key}=");
+    let rest = line
+        .find(&pat)
+        .and_then(|i| line.get(i + pat.len()..))
+        .with_context(|| format!("no {key} in: {line}"))?;
+    rest.split(|c: char| !c.is_ascii_digit())
+        .next()
+        .and_then(|n| n.parse().ok())
+        .with_context(|| format!("{key} is not a number in: {line}"))
+}
+
+/// What a run showed, for the report line and the per-test checks.
+struct Matrix {
+    /// Log index of every published sample, in order.
+    idx: Vec<usize>,
+    /// Frames between the first and the last published one (inclusive) not published.
+    lost: u64,
+    /// Per fault, frames hit within that span.
+    corrupted: u64,
+    dropped: u64,
+    byte_dropped: u64,
+    false_preambles: u64,
+    garbage_floods: u64,
+    /// Split offsets of the published frames.
+    split_offsets: BTreeSet<u64>,
+}
+
+/// The checks every run gets: no panic, every clean frame in the span published, nothing
+/// else, `seq` contiguous in one session, `lost_frames` and the PacketCounter gaps exact.
+fn check_matrix(r: &Run) -> Result<Matrix> {
+    for (who, log) in [("driver", &r.driver_log), ("emulator", &r.emulator_log)] {
+        ensure!(!log.contains("panicked"), "the {who} panicked:\n{log}");
+    }
+    let unsettled = count_in(&r.emulator_log, "emulator stopped", "unsettled")?;
+    ensure!(
+        unsettled == 0,
+        "the emulator could not keep {unsettled} faults unambiguous:\n{}",
+        r.emulator_log
+    );
+    let frames = count_in(&r.emulator_log, "emulator stopped", "frames")?;
+    ensure!(
+        frames == r.sent.len() as u64,
+        "the emulator made {frames} frames, logged {}",
+        r.sent.len()
+    );
+    let s = &r.samples;
+    ensure!(!s.is_empty(), "nothing published:\n{}", r.driver_log);
+    for w in s.windows(2) {
+        ensure!(
+            w[1].seq == w[0].seq + 1,
+            "seq gap {} → {}",
+            w[0].seq,
+            w[1].seq
+        );
+        ensure!(w[1].session == w[0].session, "a new driver session");
+    }
+    let by_key: HashMap<(u16, u32), usize> = r
+        .sent
+        .iter()
+        .enumerate()
+        .map(|(i, x)| ((x.pc, x.stf), i))
+        .collect();
+    ensure!(by_key.len() == r.sent.len(), "a (pc, stf) logged twice");
+    // Every published sample is a frame the emulator sent clean, in the order sent.
+    let mut idx = Vec::with_capacity(s.len());
+    for x in s {
+        let key = (x.packet_counter as u16, x.sample_time_fine as u32);
+        let &i = by_key
+            .get(&key)
+            .with_context(|| format!("published a frame the emulator never made: {key:?}"))?;
+        let f = &r.sent[i];
+        ensure!(f.clean(), "published a frame that was not clean: {f:?}");
+        if let Some(&prev) = idx.last() {
+            ensure!(
+                i > prev,
+                "published out of order: log line {i} after {prev}"
+            );
+        }
+        idx.push(i);
+    }
+    // Every clean frame between the first and the last published one was published.
+    let (first, last) = (idx[0], idx[idx.len() - 1]);
+    let published: BTreeSet<usize> = idx.iter().copied().collect();
+    let missing: Vec<&Sent> = (first..=last)
+        .filter(|i| r.sent[*i].clean() && !published.contains(i))
+        .map(|i| &r.sent[i])
+        .collect();
+    ensure!(
+        missing.is_empty(),
+        "{} clean frames not published, e.g. {:?}",
+        missing.len(),
+        &missing[..missing.len().min(5)]
+    );
+    let span = &r.sent[first..=last];
+    let lost = (span.len() - s.len()) as u64;
+    let gaps: u64 = s
+        .windows(2)
+        .map(|w| w[1].packet_counter - w[0].packet_counter - 1)
+        .sum();
+    ensure!(
+        gaps == lost,
+        "PacketCounter gaps {gaps} vs {lost} frames lost"
+    );
+    let lost_frames = final_count(&r.driver_log, "lost_frames")?;
+    ensure!(
+        lost_frames == lost,
+        "driver lost_frames {lost_frames} vs {lost} frames not clean"
+    );
+    let n = |f: fn(&Sent) -> bool| span.iter().filter(|x| f(x)).count() as u64;
+    Ok(Matrix {
+        lost,
+        corrupted: n(|x| x.corrupted),
+        dropped: n(|x| x.dropped),
+        byte_dropped: n(|x| x.byte_dropped),
+        false_preambles: n(|x| x.false_preamble > 0),
+        garbage_floods: n(|x| x.garbage > 0),
+        split_offsets: idx.iter().map(|&i| r.sent[i].split).collect(),
+        idx,
+    })
+}
+
+fn sum(frames: &[Sent]) -> [u64; 3] {
+    frames.iter().fold([0; 3], |a, x| {
+        let c = x.counts();
+        [a[0] + c[0], a[1] + c[1], a[2] + c[2]]
+    })
+}
+
+/// The driver's decoder counts: bytes skipped, bad checksums, bad headers.
+fn driver_counts(log: &str) -> Result<[u64; 3]> {
+    Ok([
+        final_count(log, "bytes_skipped")?,
+        final_count(log, "bad_checksums")?,
+        final_count(log, "bad_headers")?,
+    ])
+}
+
+/// Without unplugs: the driver's decoder counts equal the emulator's up to the last published
+/// frame, plus at most what was written after it (read before the driver stopped, or not).
+fn check_counts_exact(r: &Run, m: &Matrix, period_ticks: u32) -> Result<[u64; 3]> {
+    let first = m.idx[0];
+    ensure!(
+        r.sent.iter().skip_while(|x| !x.unread).all(|x| x.unread),
+        "a frame read after one that was not"
+    );
+    let last = m.idx[m.idx.len() - 1];
+    // The measurement the driver started: the frames back from the first published one
+    // while SampleTimeFine steps by one period. Earlier frames were made before the driver
+    // set the device up (it started measuring at power-up), maybe while no one read.
+    let mut start = first;
+    while start > 0 && r.sent[start].stf.wrapping_sub(r.sent[start - 1].stf) == period_ticks {
+        start -= 1;
+    }
+    let lo = sum(&r.sent[start..=last]);
+    // What was written after the last published frame and read before the driver stopped:
+    // the writes read whole, and the first one not read whole (maybe read in part).
+    let tail = r.sent.get(last + 1..).unwrap_or_default();
+    let whole = tail.iter().take_while(|x| !x.unread).count();
+    let read_after = tail.get(..(whole + 1).min(tail.len())).unwrap_or_default();
+    let after = sum(read_after);
+    let before = sum(&r.sent[..start]);
+    // Frames from before the set-up: their bytes, and replies' settling bytes, may count.
+    let slack = if start > 0 { [1024, 16, 16] } else { [0; 3] };
+    let got = driver_counts(&r.driver_log)?;
+    for (k, name) in ["bytes_skipped", "bad_checksums", "bad_headers"]
+        .iter()
+        .enumerate()
+    {
+        let hi = lo[k] + after[k] + before[k] + slack[k];
+        ensure!(
+            lo[k] <= got[k] && got[k] <= hi,
+            "driver {name} {} not in [{}, {hi}] (emulator: {} up to the last published frame, \
+             {} after it, {} before the set-up)",
+            got[k],
+            lo[k],
+            lo[k],
+            after[k],
+            before[k]
+        );
+    }
+    if start > 0 {
+        eprintln!("note: {start} frames before the driver set the device up");
+    }
+    eprintln!(
+        "decoder counts [skipped, bad checksums, bad headers]: driver {got:?}, emulator {lo:?} \
+         up to the last published frame, {after:?} read after it"
+    );
+    Ok(got)
+}
+
+/// The split offsets of the published frames cover 1 … (frame length − 1) − 1: every cut.
+fn check_every_cut(m: &Matrix) -> Result<()> {
+    let max = m.split_offsets.last().copied().unwrap_or(0);
+    let want: BTreeSet<u64> = (1..=max).collect();
+    ensure!(max >= 60, "split offsets only up to {max}");
+    ensure!(
+        m.split_offsets == want,
+        "published frames miss split offsets {:?}",
+        want.difference(&m.split_offsets).collect::<Vec<_>>()
+    );
+    Ok(())
+}
+
+#[test]
+fn line_faults_lose_only_the_damaged_frames_and_are_counted_exactly() -> Result<()> {
+    let rate = 400;
+    let r = run(
+        21,
+        &[
+            "--corrupt-rate",
+            "0.02",
+            "--drop-rate",
+            "0.01",
+            "--drop-bytes-rate",
+            "0.02",
+            "--false-preamble-rate",
+            "0.05",
+            "--garbage-rate",
+            "0.05",
+            "--garbage-max",
+            "256",
+            "--split-writes",
+        ],
+        rate,
+        20.0,
+    )?;
+    let m = check_matrix(&r)?;
+    ensure!(
+        r.samples.len() > 6000,
+        "only {} samples at {rate} Hz:\n{}",
+        r.samples.len(),
+        r.driver_log
+    );
+    for (name, n, min) in [
+        ("corrupted", m.corrupted, 80),
+        ("dropped", m.dropped, 40),
+        ("byte_dropped", m.byte_dropped, 80),
+        ("false_preamble", m.false_preambles, 200),
+        ("garbage", m.garbage_floods, 200),
+    ] {
+        ensure!(n >= min, "only {n} frames {name} (want ≥ {min})");
+    }
+    check_every_cut(&m)?;
+    let got = check_counts_exact(&r, &m, 10_000 / rate)?;
+    ensure!(
+        got[1] > 200 && got[2] > 30,
+        "few bad checksums or headers: {got:?}"
+    );
+    eprintln!(
+        "line faults: {} published, {} lost = {} corrupted + {} dropped + {} byte-dropped \
+         (overlaps counted once); {} false preambles, {} garbage floods, cuts 1..={}; driver: \
+         {} bytes skipped, {} bad checksums, {} bad headers",
+        r.samples.len(),
+        m.lost,
+        m.corrupted,
+        m.dropped,
+        m.byte_dropped,
+        m.false_preambles,
+        m.garbage_floods,
+        m.split_offsets.last().copied().unwrap_or(0),
+        got[0],
+        got[1],
+        got[2]
+    );
+    Ok(())
+}
+
+#[test]
+fn floods_of_garbage_and_false_preambles_lose_nothing() -> Result<()> {
+    let rate = 200;
+    let r = run(
+        22,
+        &[
+            "--false-preamble-rate",
+            "0.3",
+            "--garbage-rate",
+            "0.5",
+            "--garbage-max",
+            "1024",
+            "--split-writes",
+        ],
+        rate,
+        12.0,
+    )?;
+    let m = check_matrix(&r)?;
+    ensure!(m.lost == 0, "{} frames lost to garbage", m.lost);
+    ensure!(
+        r.samples.len() > 1800,
+        "only {} samples at {rate} Hz:\n{}",
+        r.samples.len(),
+        r.driver_log
+    );
+    ensure!(m.garbage_floods > 800, "only {} floods", m.garbage_floods);
+    ensure!(m.false_preambles > 400, "only {}", m.false_preambles);
+    let got = check_counts_exact(&r, &m, 10_000 / rate)?;
+    ensure!(
+        got[1] > 200 && got[2] > 50,
+        "few bad checksums or headers: {got:?}"
+    );
+    eprintln!(
+        "floods: {} published, none lost; {} floods, {} false preambles; driver: {} bytes \
+         skipped, {} bad checksums, {} bad headers",
+        r.samples.len(),
+        m.garbage_floods,
+        m.false_preambles,
+        got[0],
+        got[1],
+        got[2]
+    );
+    Ok(())
+}
+
+#[test]
+fn an_unplug_loop_with_line_faults_loses_only_what_the_log_explains() -> Result<()> {
+    let rate = 400;
+    let (after_s, every_s, for_s) = (4.0, 5.0, 1.0);
+    let r = run(
+        23,
+        &[
+            "--corrupt-rate",
+            "0.01",
+            "--drop-rate",
+            "0.01",
+            "--drop-bytes-rate",
+            "0.01",
+            "--false-preamble-rate",
+            "0.05",
+            "--garbage-rate",
+            "0.05",
+            "--split-writes",
+            "--unplug-after",
+            &after_s.to_string(),
+            "--unplug-every",
+            &every_s.to_string(),
+            "--unplug-for",
+            &for_s.to_string(),
+        ],
+        rate,
+        18.0,
+    )?;
+    let m = check_matrix(&r)?;
+    let (first, last) = (m.idx[0], m.idx[m.idx.len() - 1]);
+    let span = &r.sent[first..=last];
+    // Each outage: a run of unplugged frames, one PacketCounter gap, one reconnect.
+    let mut outages = Vec::new();
+    let mut i = 0;
+    while i < span.len() {
+        if span[i].unplugged {
+            let j = (i..span.len())
+                .find(|&j| !span[j].unplugged)
+                .unwrap_or(span.len());
+            outages.push((i, j));
+            i = j;
+        } else {
+            i += 1;
+        }
+    }
+    ensure!(
+        outages.len() == 3,
+        "{} outages within the published span (unplugs at {after_s} s, then every {every_s} \
+         s, for {for_s} s, over 18 s)",
+        outages.len()
+    );
+    let reconnects = final_count(&r.driver_log, "reconnects")?;
+    ensure!(
+        reconnects == outages.len() as u64,
+        "driver reconnects {reconnects} vs {} outages",
+        outages.len()
+    );
+    let unplugs_logged = r.emulator_log.matches("unplugged for_s").count();
+    ensure!(unplugs_logged >= outages.len(), "{unplugs_logged} unplugs");
+    ensure!(
+        !r.emulator_log.contains("did not read"),
+        "the driver left bytes unread at an unplug:\n{}",
+        r.emulator_log
+    );
+    let published: BTreeSet<usize> = m.idx.iter().map(|i| i - first).collect();
+    for &(a, b) in &outages {
+        // the frame before and the one after the run were published: one gap each
+        let before = (0..a).rev().find(|k| published.contains(k));
+        let resumed = (b..span.len()).find(|k| published.contains(k));
+        let (Some(before), Some(resumed)) = (before, resumed) else {
+            bail!("an outage at the edge of the span");
+        };
+        ensure!(
+            (before + 1..resumed).all(|k| !span[k].clean()),
+            "a clean frame inside an outage"
+        );
+        let out_s = (span[resumed].t_ns - span[a].t_ns) as f64 / 1e9;
+        ensure!(
+            out_s < for_s + 2.5,
+            "publishing resumed {out_s:.2} s after the unplug"
+        );
+        eprintln!(
+            "outage: {} frames unplugged, {} frames not published, resumed {out_s:.2} s after \
+             the unplug",
+            b - a,
+            resumed - before - 1
+        );
+    }
+    // The decoder counted at least what was written on the frames that got through.
+    let through: Vec<Sent> = span
+        .iter()
+        .filter(|x| !x.unplugged && !x.line_dropped)
+        .copied()
+        .collect();
+    let lo = sum(&through);
+    let got = driver_counts(&r.driver_log)?;
+    for (k, name) in ["bytes_skipped", "bad_checksums", "bad_headers"]
+        .iter()
+        .enumerate()
+    {
+        ensure!(
+            got[k] >= lo[k],
+            "driver {name} {} < {} written on the frames that got through",
+            got[k],
+            lo[k]
+        );
+    }
+    ensure!(lo[0] > 0 && lo[1] > 0, "no junk written: {lo:?}");
+    ensure!(m.corrupted > 10 && m.byte_dropped > 10 && m.false_preambles > 50);
+    eprintln!(
+        "unplug loop: {} published, {} lost ({} in {} outages), {reconnects} reconnects; \
+         driver: {} bytes skipped (≥ {}), {} bad checksums (≥ {})",
+        r.samples.len(),
+        m.lost,
+        outages.iter().map(|(a, b)| b - a).sum::<usize>(),
+        outages.len(),
+        got[0],
+        lo[0],
+        got[1],
+        lo[1]
+    );
+    Ok(())
+}
