@@ -313,21 +313,23 @@ fn scaled(k: f64) -> NoiseConfig {
     n
 }
 
-/// Emits the configuration of a 20-minute static recording at `scale` times the simulator's
-/// levels, checks it loads as a valid filter configuration with the recording's N, and returns
-/// msharkf's mean RMSE (gyr, acc) in `mti eval --scenario static` (600 s, seed 1) at the
-/// recording's levels with it and with the hand defaults.
-fn emitted_vs_defaults(scale: f64, seed: u64) -> ((f64, f64), (f64, f64)) {
+/// Emits the configuration of a static recording of `duration_s` at `scale` times the
+/// simulator's levels, checks it loads as a valid filter configuration with the recording's N,
+/// and returns msharkf's mean RMSE (gyr, acc) in `mti eval --scenario static` (600 s, seed 1)
+/// at the recording's levels with it and with the hand defaults. The recording is removed
+/// once analysed (3 hours are ≈ 250 MB).
+fn emitted_vs_defaults(scale: f64, seed: u64, duration_s: f64) -> ((f64, f64), (f64, f64)) {
     let dir = recording().parent().unwrap().to_owned();
-    let rec = dir.join(format!("static-x{scale}.mcap"));
-    static_recording(&rec, 1200.0, seed, scaled(scale), false);
-    let cfg = dir.join(format!("emitted-x{scale}.toml"));
+    let rec = dir.join(format!("static-x{scale}-{duration_s}s.mcap"));
+    static_recording(&rec, duration_s, seed, scaled(scale), false);
+    let cfg = dir.join(format!("emitted-x{scale}-{duration_s}s.toml"));
     ok(&mti(&[
         "allan",
         rec.to_str().unwrap(),
         "--emit-config",
         cfg.to_str().unwrap(),
     ]));
+    let _ = std::fs::remove_file(&rec);
     let text = std::fs::read_to_string(&cfg).expect("emitted file");
     let file = mti_schemas::config::ConfigFile::parse(&text, &cfg).expect("parses as config");
     let fc: FilterConfig = file.section("filter").expect("a [filter] section");
@@ -353,22 +355,25 @@ fn emitted_vs_defaults(scale: f64, seed: u64) -> ((f64, f64), (f64, f64)) {
 /// the gyroscope is within 2 % of them.
 #[test]
 fn emitted_config_loads_and_filters_at_least_as_well_as_the_defaults() {
-    let (e, d) = emitted_vs_defaults(3.0, 12);
+    let (e, d) = emitted_vs_defaults(3.0, 12, 1200.0);
     assert!(
         e.0 <= d.0 && e.1 <= d.1,
         "x3: emitted {e:?} vs defaults {d:?}"
     );
-    let (e, d) = emitted_vs_defaults(1.0, 11);
+    let (e, d) = emitted_vs_defaults(1.0, 11, 1200.0);
     assert!(e.0 <= 1.02 * d.0, "x1 gyr: emitted {e:?} vs defaults {d:?}");
 }
 
-/// Acceptance 6 where it does not hold yet: at the simulator's own levels the accelerometer's
-/// emitted K is about 3× the true 2e-5 m/s²/√s (the rising flank of its 60 s Gauss–Markov bias
-/// is read as rate random walk), and msharkf scores 4.6 % worse than with the defaults (6.0 %
-/// before the accelerometer's covariance-matching Q̂ became a default).
+/// Acceptance 6 on the accelerometer at the simulator's own levels, from a 3-hour recording.
+/// Its 60 s Gauss–Markov bias peaks at 113 s and the rate random walk rises above the bias's
+/// fall only beyond ≈ 400 s, so a 20-minute recording (τ ≤ 600 s, a few degrees of freedom
+/// there) cannot tell the bias's rising flank from rate random walk: its emitted K is ≈ 3× the
+/// true 2e-5 m/s²/√s and msharkf scores 4.6 % worse than with the defaults. Three hours (as
+/// acceptance 1's records) with the variance model's Gauss–Markov term give K within a few
+/// per cent and msharkf 0.5 % better (seeds 11–15: −0.5 … +0.3 %; the gyroscope from the same
+/// recordings −0.9 … +2.5 %, not asserted here: its 2 % check is the one above).
 #[test]
-#[ignore = "acc at the default levels: emitted config 4.6 % worse than the hand defaults; issue 6"]
 fn emitted_config_matches_the_defaults_on_acc_at_the_default_levels() {
-    let (e, d) = emitted_vs_defaults(1.0, 11);
+    let (e, d) = emitted_vs_defaults(1.0, 11, 3.0 * 3600.0);
     assert!(e.1 <= 1.02 * d.1, "x1 acc: emitted {e:?} vs defaults {d:?}");
 }

@@ -117,18 +117,25 @@ fn white_noise_and_rate_random_walk_recover_n() {
 }
 
 /// The whole-curve variance model (the default) against the local +½ fit it replaced: on these
-/// ten records 13.8 % against 22.4 % mean |error| of K. Over 200 independent records
-/// (`cargo run --release -p mti-filter --example allan_kstudy -- 2000 200`) the model gives
-/// 11.6 % (gyroscope levels 16.9 %, accelerometer 6.3 %): the 12 % target is met on average
-/// only by a hair, and not on these seeds, hence the test below stays ignored.
+/// ten records 13.8 % against 22.4 % mean |error| of K.
 #[test]
 fn variance_model_improves_k_over_the_slope_fit() {
     let (_, mean_k) = report(white_rrw_results());
     assert!(mean_k < 0.15, "mean |error| of K {mean_k}");
 }
 
+/// K within 12 % on these ten records is more than they hold: their walks are unlucky at the
+/// gyroscope's levels. The exact maximum likelihood of K on the raw samples
+/// (`examples/allan_kstudy.rs` with `ML=1`, seeds 100..110) gets 15.7 % on them (gyroscope
+/// 24.6 %, accelerometer 6.8 %), the variance model 13.8 % (22.5 %, 5.0 %). In expectation
+/// (200 other records, `-- 2000 200`): the model 10.8 % (15.1 %, 6.5 %), the maximum
+/// likelihood 10.2 % (14.3 %, 6.2 %); the Cramér–Rao bound on sd(ln K) at the gyroscope's
+/// levels is 18.6 % (about 15 % mean |error|): a 3-hour record holds only about 10 Fourier
+/// frequencies below the crossover of white noise and random walk (K/(2πN) ≈ 0.9 mHz). The
+/// mean of ten records spreads by 2.7 points: over those 200 records, 70 % of the groups of
+/// ten pass 12 % with the model, 85 % with the maximum likelihood.
 #[test]
-#[ignore = "K within 12 % not met on these seeds: 13.8 % mean |error| (11.6 % over 200 other records); issue 6"]
+#[ignore = "information-limited: 13.8 % on these seeds, the exact ML 15.7 %; 10.8 % (ML 10.2 %) over 200 records; issue 6"]
 fn white_noise_and_rate_random_walk_recover_k() {
     let (_, mean_k) = report(white_rrw_results());
     assert!(mean_k < 0.12, "mean |error| of K {mean_k}");

@@ -1,8 +1,10 @@
 //! What the noise terms feed: the filter's `[filter.gyr]`/`[filter.acc]` parameters
 //! ([`crate::config::TriadParams`]) and a Kalibr IMU noise file.
 
+use super::terms::FLICKER_FACTOR;
 use super::{AllanError, AxisAllan};
 use crate::config::TriadParams;
+use crate::filters::GM_ALLAN_PEAK;
 use std::fmt::Write as _;
 
 /// τ_B / τ_c of a first-order Gauss–Markov bias: its Allan deviation peaks near τ = 1.89·τ_c.
@@ -14,9 +16,10 @@ pub const GAUSS_MARKOV_PEAK_TAU_RATIO: f64 = 1.89;
 pub struct TriadFigures {
     /// White-noise density N, u/√Hz: the mean over the axes.
     pub noise_density: Option<f64>,
-    /// Bias instability B, u: the mean over the axes.
+    /// Bias instability B, u: the mean over the axes (see [`triad_params_from`]).
     pub bias_instability: Option<f64>,
-    /// Gauss–Markov correlation time τ_c = τ_B/1.89, s, from the mean τ_B of the axes.
+    /// Gauss–Markov correlation time τ_c, s: the mean over the axes of the variance model's
+    /// T, or τ_B/1.89 (see [`triad_params_from`]).
     pub bias_corr_time_s: Option<f64>,
     /// Rate random walk K, u/√s: the mean over the axes.
     pub rate_random_walk: Option<f64>,
@@ -46,13 +49,38 @@ fn mean(vals: impl Iterator<Item = Option<f64>>) -> Option<f64> {
 }
 
 /// The triad's figures from the analyses of its axes (x, y, z, or any number of axes): each
-/// the mean of the axes that yielded it.
+/// the mean of the axes that yielded it. The bias figures are those of the filter's
+/// Gauss–Markov bias: where the axes' variance models have a Gauss–Markov term (see
+/// [`super::terms::fit_variance_model_terms`]), the mean over those axes of its level
+/// (B = σ_GM·0.6184/0.664, which the filter's default `q_b` inverts to σ_GM) and correlation
+/// time T; on generated 3-hour records with the simulator's 60 s bias these are closer to the
+/// truth than the curve's reading (B mean |error| 9–11 % against 11–16 %, T median 58–61 s
+/// against τ_B/1.89 53–265 s; `examples/allan_kstudy.rs` with `SIM_GM=1`). Where no axis has
+/// one, B and τ_B/1.89 as read from the curves.
 pub fn triad_params_from(axes: &[AxisAllan]) -> TriadFigures {
-    let tau_b = mean(axes.iter().map(|a| a.b_tau_s));
+    let gm: Vec<(f64, f64)> = axes
+        .iter()
+        .filter_map(|a| a.terms.model.and_then(|m| m.gauss_markov))
+        .collect();
+    let (bias_instability, bias_corr_time_s) = if gm.is_empty() {
+        let tau_b = mean(axes.iter().map(|a| a.b_tau_s));
+        (
+            mean(axes.iter().map(|a| a.b)),
+            tau_b.map(|t| t / GAUSS_MARKOV_PEAK_TAU_RATIO),
+        )
+    } else {
+        (
+            mean(
+                gm.iter()
+                    .map(|&(var, _)| Some(var.sqrt() * GM_ALLAN_PEAK / FLICKER_FACTOR)),
+            ),
+            mean(gm.iter().map(|&(_, t)| Some(t))),
+        )
+    };
     TriadFigures {
         noise_density: mean(axes.iter().map(|a| a.n)),
-        bias_instability: mean(axes.iter().map(|a| a.b)),
-        bias_corr_time_s: tau_b.map(|t| t / GAUSS_MARKOV_PEAK_TAU_RATIO),
+        bias_instability,
+        bias_corr_time_s,
         rate_random_walk: mean(axes.iter().map(|a| a.k)),
     }
 }

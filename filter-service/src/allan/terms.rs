@@ -8,13 +8,19 @@
 //! - K (rate random walk), u/√s: a line of slope +½ fitted where the local slope is ≈ +½, read
 //!   at τ = 3 s (σ = K·√(τ/3)).
 //!
-//! By default N and K come from the whole-curve model σ²(τ) = c₋₂/τ² + N²/τ + c₀ + K²τ/3
-//! ([`fit_variance_model`], IEEE Std 952 Annex C): weighted non-negative least squares on the
+//! By default N and K are the −½ and +½ components of a whole-curve model of the Allan
+//! variance, σ²(τ) = c₋₂/τ² + N²/τ + c₀ + K²τ/3 + σ²_GM·GM(τ; T) ([`fit_variance_model_terms`],
+//! IEEE Std 952 Annex C with a Gauss–Markov bias): weighted non-negative least squares on the
 //! Allan variance, each point weighted by edf/(2σ⁴) (its chi-squared variance), iterated with
-//! the model's σ² and the edf of the noise that dominates there. It uses every τ, so the
-//! white part under the rising branch is accounted for instead of cut away. The local fits
-//! (a fixed slope, each τ weighted by its equivalent degrees of freedom: the variance of ln σ̂
-//! is about 1/(2·edf)) remain as the fallback and for `model_fit = false`.
+//! the model's σ² and the edf of its terms there, and a model selection in which white noise
+//! and rate random walk are the base and c₋₂, c₀ and the Gauss–Markov term must each earn
+//! their place (a lower deviance by more than the points per decade per parameter, the
+//! neighbouring points' correlation accounted for). It uses every τ, so the white part under
+//! the rising branch is accounted for instead of cut away, and a Gauss–Markov bias's rising
+//! flank is not read as rate random walk. K is still the level of the +½ line read at
+//! τ = 3 s: K = √(3·c₁). The local fits (a fixed slope, each τ weighted by its equivalent
+//! degrees of freedom: the variance of ln σ̂ is about 1/(2·edf)) remain as the fallback and
+//! for `model_fit = false`.
 
 use super::AllanError;
 
@@ -61,11 +67,13 @@ pub struct TermOptions {
     /// B is searched among τ up to this fraction of the record's length (longer τ have too
     /// few degrees of freedom to call a run of points flat). Default 0.1.
     pub b_max_tau_fraction: f64,
-    /// Read N and K from the whole-curve Allan variance model ([`fit_variance_model`]:
-    /// σ² = c₋₂/τ² + N²/τ + c₀ + K²τ/3 by weighted non-negative least squares) instead of
-    /// the local fixed-slope fits, which stay the fallback when the model lacks the term.
-    /// Default true: over generated 3-hour records of white noise plus rate random walk it
-    /// halves the error of K (see `examples/allan_kstudy.rs`).
+    /// Read N and K from the whole-curve Allan variance model ([`fit_variance_model_terms`])
+    /// instead of the local fixed-slope fits, which stay the fallback when the model lacks
+    /// the term — except K where the model has a Gauss–Markov bias and no random walk (the
+    /// curve's rise is the bias's flank: K is `None`). Default true: over generated 3-hour
+    /// records of white noise plus rate random walk the error of K is 15.1 % (gyroscope
+    /// levels) and 6.5 % (accelerometer) against 22.4 % on ten records for the +½ fit, and
+    /// with the simulator's Gauss–Markov bias 29 % and 25 % (`examples/allan_kstudy.rs`).
     pub model_fit: bool,
 }
 
@@ -340,10 +348,16 @@ pub fn noise_terms(
         out.k_fit_taus_s = out.k.map(|_| (taus[a], taus[b]));
     }
     // the whole-curve variance model, when asked for: its −½ and +½ lines replace the local
-    // fits (N at τ = 1 s, K at τ = 3 s); the fit ranges become where each term dominates
+    // fits (N at τ = 1 s, K at τ = 3 s); the fit ranges become where each term dominates.
+    // Where the model has a Gauss–Markov bias but no random walk, the rise of the curve is
+    // the bias's flank and there is no K (the local +½ fit would read the flank).
+    let model_opt = ModelFit {
+        extra_max_tau_fraction: opt.b_max_tau_fraction,
+        ..ModelFit::default()
+    };
     if opt.model_fit
         && let Some(model) =
-            fit_variance_model(&taus[..n], &adev[..n], &m[..n], n_phase, 0.0, f64::INFINITY)
+            fit_variance_model_terms(&taus[..n], &adev[..n], &m[..n], n_phase, &model_opt)
     {
         let dominated = |j: usize| -> Option<(f64, f64)> {
             let idx: Vec<usize> = (0..n)
@@ -361,6 +375,9 @@ pub fn noise_terms(
         if let Some(k) = model.k() {
             out.k = Some(k);
             out.k_fit_taus_s = dominated(3);
+        } else if model.gauss_markov.is_some() {
+            out.k = None;
+            out.k_fit_taus_s = None;
         }
         out.model = Some(model);
     }
@@ -513,8 +530,10 @@ fn nnls_gram(g: &[[f64; 5]; 5], b: &[f64; 5], yy: f64, active: [bool; 5]) -> Opt
 /// Fits the [`VarianceModel`] to an Allan deviation curve (`taus` s, `adev` u, averaging
 /// factors `m`, `n_phase` = samples + 1) by iteratively reweighted non-negative least squares
 /// on the Allan variance: each point is weighted by 1/Var(σ̂²) = edf/(2·σ²_model⁴), its
-/// equivalent degrees of freedom (Greenhall) combined over the model's terms at that τ. Points with τ outside [`tau_lo`, `tau_hi`] (s) are left out. `None` if no point is
-/// usable. See [`fit_variance_model_terms`].
+/// equivalent degrees of freedom (Greenhall) combined over the model's terms at that τ,
+/// with the model selection of [`fit_variance_model_terms`] (all terms, the Gauss–Markov one
+/// included). Points with τ outside [`tau_lo`, `tau_hi`] (s) are left out. `None` if no point
+/// is usable.
 pub fn fit_variance_model(
     taus: &[f64],
     adev: &[f64],
@@ -545,8 +564,14 @@ pub struct ModelFit {
     pub tau_hi: f64,
     /// Which power-law terms of [`MODEL_EXPONENTS`] may be used. Default all.
     pub use_terms: [bool; 4],
-    /// Try a Gauss–Markov bias term. Default false.
+    /// Try a Gauss–Markov bias term. Default true.
     pub gauss_markov: bool,
+    /// The flat term c₀ and the Gauss–Markov term must dominate the model at some τ up to
+    /// this fraction of the record's length (as the B search of
+    /// [`TermOptions::b_max_tau_fraction`]: longer τ have too few degrees of freedom to tell a
+    /// flat part or a hump from a rising branch), and a Gauss–Markov term's peak (1.89·T) and
+    /// twice its τ must lie there too. Default 0.1.
+    pub extra_max_tau_fraction: f64,
 }
 
 impl Default for ModelFit {
@@ -555,7 +580,8 @@ impl Default for ModelFit {
             tau_lo: 0.0,
             tau_hi: f64::INFINITY,
             use_terms: [true; 4],
-            gauss_markov: false,
+            gauss_markov: true,
+            extra_max_tau_fraction: 0.1,
         }
     }
 }
@@ -571,7 +597,9 @@ impl FitData {
     /// The degrees of freedom of point `k` under `model`: where several terms carry the
     /// variance, each term's estimate has variance 2·part²/edf of its own noise, and the
     /// sum's edf is σ⁴ / Σ part²/edf (the terms taken as independent). Over 200 generated
-    /// 3-hour records this gives K 11.6 % mean |error|, the dominant term's edf 11.9 %.
+    /// 3-hour records of white noise plus rate random walk this gives a smaller error of K
+    /// than the dominant term's edf, or than a bound on the cross term
+    /// (σ⁴ / (Σ part/√edf)²), although the latter is closer to the simulated variances.
     fn edf_of(&self, k: usize, model: &VarianceModel, tau: f64) -> f64 {
         let parts = model.parts(tau);
         let total: f64 = parts.iter().sum();
@@ -587,23 +615,66 @@ impl FitData {
             self.edf[k][1]
         }
     }
+
+    /// The deviance of `model`: Σ edf/2·(r − ln r − 1), r = σ̂²/σ²_model, the negative
+    /// chi-squared log-likelihood of the points (up to a constant), taken as independent.
+    fn deviance(&self, model: &VarianceModel) -> f64 {
+        let mut dev = 0.0;
+        for (k, (&t, &y)) in self.taus.iter().zip(&self.y).enumerate() {
+            let mu = model.avar(t);
+            if mu.is_nan() || mu <= 0.0 {
+                return f64::INFINITY;
+            }
+            let r = y / mu;
+            dev += self.edf_of(k, model, t) / 2.0 * (r - r.ln() - 1.0);
+        }
+        dev
+    }
 }
+
+/// Indices in [`VarianceModel::parts`]: white rate and rate random walk, the IEEE Std 952
+/// N and K lines, are the base of every model; the others are extra terms.
+const WHITE: usize = 1;
+const FLAT: usize = 2;
+const RRW: usize = 3;
+const GM: usize = 4;
+
+/// Correlation times tried for the Gauss–Markov term, per decade (8 gave the same errors of K
+/// in `examples/allan_kstudy.rs`, at twice the cost).
+const GM_GRID_PER_DECADE: f64 = 4.0;
 
 /// [`fit_variance_model`] with the options of [`ModelFit`]: only the power-law terms whose flag
 /// in `use_terms` is set (the others are held at 0), τ within [`tau_lo`, `tau_hi`] s.
 ///
-/// Term selection: a fitted term that dominates the model at none of the curve's τ is not
-/// identified by the curve (it has no region of its slope, IEEE Std 952's condition for
-/// reading it): the least visible such term is dropped and the model refitted, until every
-/// term left dominates somewhere. With `gauss_markov`, a Gauss–Markov bias term is tried with
-/// correlation times T
-/// on a log grid (8 per decade, from the shortest τ to a twelfth of the record, so that its
-/// peak at 1.89·T and the fall after it are on the curve); the model kept is the one of least
-/// gamma deviance Σ edf/2·(y/μ − ln(y/μ) − 1) (the chi-squared likelihood of the points) plus
-/// one per free parameter (T counts). It is off in [`fit_variance_model`]: on records of white
-/// noise plus rate random walk alone, a Gauss–Markov term of long T mimics the random walk
-/// and doubles the error of K (`examples/allan_kstudy.rs`); on records with a Gauss–Markov
-/// bias it did not stop the bias's rising flank from being read as rate random walk either.
+/// Model selection. The base model is white rate noise plus rate random walk (the N and K
+/// lines); the extra terms — white phase c₋₂, the flat part c₀, and with `gauss_markov` a
+/// Gauss–Markov bias of correlation time T on a log grid (4 per decade, from the shortest τ to
+/// `extra_max_tau_fraction`/(2·1.89) of the record, the best T then refined between its grid
+/// neighbours by golden section) — are tried in every combination, except that the candidates
+/// with the Gauss–Markov term keep c₋₂ as chosen without it (a short-τ term, independent of
+/// the bias; this halves the cost). Each candidate is fitted (iteratively reweighted
+/// non-negative least squares) and admitted only if every term it keeps dominates the model
+/// somewhere (IEEE Std 952's condition for reading a term: a region of its slope; a base term
+/// that does not is dropped and the candidate refitted); the flat and Gauss–Markov terms must dominate at some τ up to
+/// `extra_max_tau_fraction` of the record, and the flat term not at the longest τ (a flat
+/// tail of a few degrees of freedom is the random walk's scatter, not a floor: read as a
+/// floor, it took K to 0 in 5 of 100 generated 3-hour records of white noise plus rate random
+/// walk). The candidate kept minimises the quasi-likelihood criterion D/φ + 2·p: D the
+/// deviance (Σ edf/2·(r − ln r − 1), the points taken as independent), φ = max(1, ρ/2) with ρ
+/// the points per decade (neighbouring overlapping Allan variances are strongly correlated:
+/// on white noise plus rate random walk, adding a spurious term lowers D by about ρ/2 times
+/// what independent points would give), p the extra parameters (1 for c₋₂ and c₀, 2 for the
+/// Gauss–Markov term); N and K are free. So an extra term must lower D by more than ρ per
+/// parameter: at 10 points per decade 10, 20 for a Gauss–Markov bias.
+///
+/// On 3-hour records at 100 Hz (`examples/allan_kstudy.rs`, 200 records): white noise plus
+/// rate random walk, mean |error| of K 15.1 % at the simulator's gyroscope levels and 6.5 % at
+/// the accelerometer's (the earlier greedy term pruning: 16.9 % and 6.3 %, a spurious c₀ took
+/// K down in 5 of 100 gyroscope records; the exact maximum likelihood on the raw samples,
+/// which about attains the Cramér–Rao bound: 14.3 % and 6.2 %); with the simulator's 60 s
+/// Gauss–Markov bias too (100 records), 29 % and 25 % (76 % and 214 % without the
+/// Gauss–Markov term, whose rising flank was read as rate random walk), the term's level
+/// within 9–11 % and T within a few per cent of 60 s.
 pub fn fit_variance_model_terms(
     taus: &[f64],
     adev: &[f64],
@@ -616,6 +687,7 @@ pub fn fit_variance_model_terms(
         tau_hi,
         use_terms,
         gauss_markov,
+        extra_max_tau_fraction,
     } = *opt;
     let idx: Vec<usize> = (0..taus.len().min(adev.len()).min(m.len()))
         .filter(|&i| adev[i].is_finite() && adev[i] > 0.0 && taus[i] >= tau_lo && taus[i] <= tau_hi)
@@ -633,65 +705,120 @@ pub fn fit_variance_model_terms(
             })
             .collect(),
     };
-    let score = |model: &VarianceModel| -> f64 {
-        let mut dev = 0.0;
-        for (k, (&t, &y)) in data.taus.iter().zip(&data.y).enumerate() {
-            let mu = model.avar(t);
-            if mu.is_nan() || mu <= 0.0 {
-                return f64::INFINITY;
-            }
-            let r = y / mu;
-            let e = data.edf_of(k, model, t);
-            dev += e / 2.0 * (r - r.ln() - 1.0);
-        }
-        let free =
-            model.coef.iter().filter(|&&c| c > 0.0).count() + model.gauss_markov.map_or(0, |_| 2);
-        dev + free as f64
+    let (t_first, t_last) = (data.taus[0], data.taus[data.taus.len() - 1]);
+    let per_decade = if data.taus.len() > 1 && t_last > t_first {
+        (data.taus.len() - 1) as f64 / (t_last / t_first).log10()
+    } else {
+        1.0
     };
-    let mut best = fit_pruned(&data, use_terms, None).map(|mdl| (score(&mdl), mdl));
-    let record_s = (n_phase.saturating_sub(1)) as f64 * data.taus[0] / m[idx[0]] as f64;
-    let (t_lo, t_hi) = (data.taus[0], record_s / 12.0);
-    if gauss_markov && t_hi > t_lo {
-        let steps = ((t_hi / t_lo).log10() * 8.0).ceil() as usize;
-        for s in 0..=steps {
-            let t_c = t_lo * (t_hi / t_lo).powf(s as f64 / steps.max(1) as f64);
-            if let Some(mdl) = fit_pruned(&data, use_terms, Some(t_c)) {
-                let sc = score(&mdl);
-                if best.as_ref().is_none_or(|(b, _)| sc < *b) {
-                    best = Some((sc, mdl));
-                }
+    let phi = (per_decade / 2.0).max(1.0);
+    let record_s = (n_phase.saturating_sub(1)) as f64 * t_first / m[idx[0]] as f64;
+    let extra_tau_max = extra_max_tau_fraction * record_s;
+    let rules = Admit {
+        extra_tau_max,
+        last_tau: t_last,
+    };
+    let t_hi = extra_tau_max / (2.0 * 1.89);
+    let gm_grid: Vec<f64> = if gauss_markov && t_hi > t_first {
+        let steps = ((t_hi / t_first).log10() * GM_GRID_PER_DECADE)
+            .ceil()
+            .max(1.0) as usize;
+        (0..=steps)
+            .map(|s| t_first * (t_hi / t_first).powf(s as f64 / steps as f64))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    // candidates without the Gauss–Markov term, every combination of c₋₂ and c₀; then with
+    // it, c₋₂ as chosen so far (a short-τ term, independent of the bias) and c₀ or not
+    let consider = |want_q: bool, want_f: bool, gm: Option<f64>| -> Option<(f64, VarianceModel)> {
+        if (want_q && !use_terms[0]) || (want_f && !use_terms[FLAT]) {
+            return None;
+        }
+        let active = [
+            want_q,
+            use_terms[WHITE],
+            want_f,
+            use_terms[RRW],
+            gm.is_some(),
+        ];
+        let model = fit_admitted(&data, active, gm, &rules)?;
+        let p = usize::from(want_q) + usize::from(want_f) + 2 * usize::from(gm.is_some());
+        Some((data.deviance(&model) / phi + 2.0 * p as f64, model))
+    };
+    let mut best: Option<(f64, VarianceModel)> = None;
+    for (want_q, want_f) in [(false, false), (true, false), (false, true), (true, true)] {
+        keep_better(&mut best, consider(want_q, want_f, None));
+    }
+    let want_q = best.as_ref().is_some_and(|(_, m)| m.coef[0] > 0.0);
+    for &t in &gm_grid {
+        for want_f in [false, true] {
+            keep_better(&mut best, consider(want_q, want_f, Some(t)));
+        }
+    }
+    // the best correlation time between the grid's neighbours: golden-section search on ln T
+    if let Some((_, bm)) = &best
+        && let Some((_, t0)) = bm.gauss_markov
+        && gm_grid.len() > 1
+    {
+        let (want_q, want_f) = (bm.coef[0] > 0.0, bm.coef[FLAT] > 0.0);
+        let step = (gm_grid[1] / gm_grid[0]).ln();
+        let (mut lo, mut hi) = (t0.ln() - step, (t0.ln() + step).min(t_hi.ln()));
+        let g = (5f64.sqrt() - 1.0) / 2.0;
+        let mut eval = |x: f64| {
+            let c = consider(want_q, want_f, Some(x.exp()));
+            let score = c.as_ref().map_or(f64::INFINITY, |(s, _)| *s);
+            keep_better(&mut best, c);
+            score
+        };
+        let (mut x1, mut x2) = (hi - g * (hi - lo), lo + g * (hi - lo));
+        let (mut f1, mut f2) = (eval(x1), eval(x2));
+        for _ in 0..6 {
+            if f1 <= f2 {
+                hi = x2;
+                (x2, f2) = (x1, f1);
+                x1 = hi - g * (hi - lo);
+                f1 = eval(x1);
+            } else {
+                lo = x1;
+                (x1, f1) = (x2, f2);
+                x2 = lo + g * (hi - lo);
+                f2 = eval(x2);
             }
         }
     }
     best.map(|(_, m)| m)
 }
 
-/// The fit with term selection (see [`fit_variance_model_terms`]) for one Gauss–Markov
-/// correlation time `gm` (s) or none.
-fn fit_pruned(data: &FitData, use_terms: [bool; 4], gm: Option<f64>) -> Option<VarianceModel> {
-    let mut active = [
-        use_terms[0],
-        use_terms[1],
-        use_terms[2],
-        use_terms[3],
-        gm.is_some(),
-    ];
+/// Keeps the candidate `c` (score, model) in `best` if its score is lower.
+fn keep_better(best: &mut Option<(f64, VarianceModel)>, c: Option<(f64, VarianceModel)>) {
+    if let Some((score, model)) = c
+        && best.as_ref().is_none_or(|(b, _)| score < *b)
+    {
+        *best = Some((score, model));
+    }
+}
+
+/// Where the extra terms must show (see [`fit_variance_model_terms`]).
+struct Admit {
+    /// The flat and Gauss–Markov terms must dominate at some τ up to this, s.
+    extra_tau_max: f64,
+    /// The longest τ of the curve, s: the flat term must not dominate there.
+    last_tau: f64,
+}
+
+/// The fit of one candidate (the columns `active`, the Gauss–Markov term of correlation time
+/// `gm`), or `None` if it is not admitted: an extra term (c₋₂, c₀, Gauss–Markov) fitted at 0
+/// (the candidate without it is tried on its own) or not dominating where it must. A base term
+/// (white rate, rate random walk) that dominates nowhere is dropped and the rest refitted.
+fn fit_admitted(
+    data: &FitData,
+    mut active: [bool; 5],
+    gm: Option<f64>,
+    rules: &Admit,
+) -> Option<VarianceModel> {
     loop {
         let model = fit_irls(data, active, gm)?;
-        let mut share = [0.0f64; 5];
-        let mut dominates = [false; 5];
-        for &t in &data.taus {
-            let parts = model.parts(t);
-            let total: f64 = parts.iter().sum();
-            if total.is_nan() || total <= 0.0 {
-                continue;
-            }
-            let top = parts.iter().cloned().fold(0.0, f64::max);
-            for j in 0..5 {
-                share[j] = share[j].max(parts[j] / total);
-                dominates[j] |= parts[j] > 0.0 && parts[j] >= top;
-            }
-        }
         let present = |j: usize| {
             if j < 4 {
                 model.coef[j] > 0.0
@@ -699,11 +826,42 @@ fn fit_pruned(data: &FitData, use_terms: [bool; 4], gm: Option<f64>) -> Option<V
                 model.gauss_markov.is_some()
             }
         };
-        let drop = (0..5)
+        if [0, FLAT, GM].iter().any(|&j| active[j] && !present(j)) {
+            return None;
+        }
+        let mut dominates = [false; 5];
+        let mut dominates_early = [false; 5];
+        let mut share = [0.0f64; 5];
+        let mut flat_at_end = false;
+        for &t in &data.taus {
+            let parts = model.parts(t);
+            let top = parts.iter().cloned().fold(0.0, f64::max);
+            let total: f64 = parts.iter().sum();
+            if top <= 0.0 {
+                continue;
+            }
+            for j in 0..5 {
+                share[j] = share[j].max(parts[j] / total);
+                if parts[j] > 0.0 && parts[j] >= top {
+                    dominates[j] = true;
+                    dominates_early[j] |= t <= rules.extra_tau_max;
+                    flat_at_end |= j == FLAT && t >= rules.last_tau;
+                }
+            }
+        }
+        if flat_at_end
+            || (present(FLAT) && !dominates_early[FLAT])
+            || (present(GM) && !dominates_early[GM])
+            || (present(0) && !dominates[0])
+        {
+            return None;
+        }
+        // a base term that is not seen: drop the least visible one and refit
+        let unseen = [WHITE, RRW]
+            .into_iter()
             .filter(|&j| present(j) && !dominates[j])
             .min_by(|&a, &b| share[a].total_cmp(&share[b]));
-        match drop {
-            Some(4) => return None, // this T's term is not seen: not a candidate
+        match unseen {
             Some(j) => active[j] = false,
             None => return Some(model),
         }
@@ -793,4 +951,75 @@ fn fit_irls(data: &FitData, active: [bool; 5], gm: Option<f64>) -> Option<Varian
         }
     }
     Some(model)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::allan::{TauSpec, averaging_factors};
+
+    const FS: f64 = 100.0;
+    const SAMPLES: usize = 3 * 3600 * 100;
+
+    /// The exact (noise-free) curve of `model` at 10 τ per decade over a 3-hour record.
+    fn exact_curve(model: &VarianceModel) -> (Vec<f64>, Vec<f64>, Vec<usize>) {
+        let m = averaging_factors(&TauSpec::PerDecade(10), SAMPLES, FS).unwrap();
+        let taus: Vec<f64> = m.iter().map(|&mj| mj as f64 / FS).collect();
+        let adev = taus.iter().map(|&t| model.avar(t).sqrt()).collect();
+        (taus, adev, m)
+    }
+
+    fn fit(model: &VarianceModel, opt: &ModelFit) -> VarianceModel {
+        let (taus, adev, m) = exact_curve(model);
+        fit_variance_model_terms(&taus, &adev, &m, SAMPLES + 1, opt).expect("a model")
+    }
+
+    /// The simulator's accelerometer: N 80 µg/√Hz, K 2e-5 m/s²/√s, and its 60 s Gauss–Markov
+    /// bias of B = 40 µg (σ_GM = 0.664·B/0.6175).
+    fn acc_levels(with_bias: bool) -> VarianceModel {
+        let (n, k, b) = (80e-6 * 9.80665, 2e-5, 40e-6 * 9.80665);
+        let sd = 0.664 * b / 0.6175;
+        VarianceModel {
+            coef: [0.0, n * n, 0.0, k * k / 3.0],
+            gauss_markov: with_bias.then_some((sd * sd, 60.0)),
+        }
+    }
+
+    #[test]
+    fn white_noise_and_random_walk_need_no_extra_term() {
+        let truth = acc_levels(false);
+        let got = fit(&truth, &ModelFit::default());
+        assert_eq!(got.gauss_markov, None, "{got:?}");
+        assert_eq!((got.coef[0], got.coef[FLAT]), (0.0, 0.0), "{got:?}");
+        assert!((got.n().unwrap() / truth.n().unwrap() - 1.0).abs() < 1e-3);
+        assert!((got.k().unwrap() / truth.k().unwrap() - 1.0).abs() < 1e-2);
+    }
+
+    #[test]
+    fn a_gauss_markov_flank_is_not_read_as_random_walk() {
+        let truth = acc_levels(true);
+        let got = fit(&truth, &ModelFit::default());
+        let (var, t) = got.gauss_markov.expect("a Gauss–Markov term");
+        assert!((t / 60.0 - 1.0).abs() < 0.1, "T {t}");
+        assert!(
+            (var / truth.gauss_markov.unwrap().0 - 1.0).abs() < 0.1,
+            "{got:?}"
+        );
+        assert!(
+            (got.k().unwrap() / truth.k().unwrap() - 1.0).abs() < 0.1,
+            "{got:?}"
+        );
+        // without the term, the flank is read as rate random walk
+        let without = fit(
+            &truth,
+            &ModelFit {
+                gauss_markov: false,
+                ..ModelFit::default()
+            },
+        );
+        assert!(
+            without.k().unwrap() > 2.0 * truth.k().unwrap(),
+            "{without:?}"
+        );
+    }
 }
