@@ -5,6 +5,7 @@ mod bench;
 mod cmd;
 mod common;
 mod eval;
+mod soak;
 
 use clap::{Parser, Subcommand};
 use common::Common;
@@ -35,6 +36,8 @@ enum Command {
     Allan(cmd::allan::AllanArgs),
     /// Measure latency, throughput, CPU and per-stage costs, each beside a baseline.
     Bench(bench::BenchArgs),
+    /// Run the serial pipeline for a long time with faults; report loss, restarts, latency, memory.
+    Soak(soak::SoakArgs),
     /// One process of a `mti bench` baseline pipeline (internal).
     #[command(hide = true)]
     BenchRole(bench::roles::RoleArgs),
@@ -61,6 +64,7 @@ fn main() -> std::process::ExitCode {
         Command::Record(a) => cmd::record::run(&cli.common, a),
         Command::Allan(a) => cmd::allan::run(&cli.common, a),
         Command::Bench(a) => bench::run(&cli.common, a),
+        Command::Soak(a) => soak::run(&cli.common, a),
         Command::BenchRole(a) => bench::roles::run(&cli.common, a),
     };
     mti_schemas::logging::exit_code("mti", result)

@@ -23,7 +23,7 @@
 //! `baseline_value`, `ratio` (= value / baseline_value).
 
 mod inproc;
-mod iso;
+pub(crate) mod iso;
 mod pipeline;
 pub mod roles;
 

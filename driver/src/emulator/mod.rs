@@ -312,6 +312,9 @@ impl Emulator {
     }
 
     fn open_pty(&mut self) -> Result<(), EmulatorError> {
+        // frames made while unplugged carry no bytes of any connection: log them now, before
+        // this connection's byte counts start from 0 again
+        self.settle_pending(u64::MAX, false)?;
         let err = |source| EmulatorError::Pty {
             link: self.cfg.link.clone(),
             source,
