@@ -179,6 +179,11 @@ pub struct TopicCheck {
     /// Sum over sessions of |received + reported missed − published|, plus the difference
     /// between the client's totals and the counts here: 0 when the accounting is exact.
     pub mismatch: u64,
+    /// Samples of the last session published after the last one received: still queued for
+    /// the consumer when the driver stopped. iceoryx2 discards a stopped publisher's
+    /// undelivered samples, and no client can report a loss after its last sample, so these
+    /// are counted here and kept out of `true_loss` and `mismatch`.
+    pub unread_at_stop: u64,
 }
 
 impl TopicCheck {
@@ -192,8 +197,14 @@ impl TopicCheck {
             backwards: t.client_backwards,
             ..Self::default()
         };
-        for s in &t.sessions {
-            let p = published(s.session);
+        let last = t.sessions.len().saturating_sub(1);
+        for (i, s) in t.sessions.iter().enumerate() {
+            let mut p = published(s.session);
+            if i == last && s.received > 0 {
+                let seen = s.last_seq + 1;
+                c.unread_at_stop = p.saturating_sub(seen);
+                p = p.min(seen);
+            }
             c.true_loss += p.saturating_sub(s.received);
             c.mismatch += (s.received + s.missed).abs_diff(p);
         }
@@ -417,8 +428,8 @@ impl Summary {
         ] {
             let _ = writeln!(
                 s,
-                "{name:>13}: received {} reported missed {} true loss {} mismatch {}",
-                t.received, t.reported_missed, t.true_loss, t.mismatch
+                "{name:>13}: received {} reported missed {} true loss {} mismatch {} unread at stop {}",
+                t.received, t.reported_missed, t.true_loss, t.mismatch, t.unread_at_stop
             );
         }
         let t = &self.latency_us;
@@ -486,8 +497,14 @@ mod tests {
         };
         let exact = TopicCheck::new(&t, |s| if s == 1 { 100 } else { 45 });
         assert_eq!((exact.true_loss, exact.mismatch), (15, 0));
-        // the driver published 3 more in session 2 than the consumer accounts for
-        let short = TopicCheck::new(&t, |s| if s == 1 { 100 } else { 48 });
+        // the driver published 3 more in session 1 than the consumer accounts for
+        let short = TopicCheck::new(&t, |s| if s == 1 { 103 } else { 45 });
         assert_eq!((short.true_loss, short.mismatch), (18, 3));
+        // 3 more after the last sample of the last session: unread when the driver stopped
+        let tail = TopicCheck::new(&t, |s| if s == 1 { 100 } else { 48 });
+        assert_eq!(
+            (tail.true_loss, tail.mismatch, tail.unread_at_stop),
+            (15, 0, 3)
+        );
     }
 }
