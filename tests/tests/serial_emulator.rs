@@ -1,9 +1,10 @@
 //! The serial path end to end: `mti-driver emulate` on a pseudo-terminal, `mti-driver
 //! --source serial` on its slave, a client on `mti/imu0/raw`. The no-loss-and-stamps tests
-//! run the issue's acceptance: the estimator's settle time (four beat periods of the
-//! converter's timer against the sample clock plus 10 s: 46–156 s), then 60 s measured, so
-//! 70–221 s each. `SERIAL_SOAK_S=600` measures longer; a value under 60 is a quick check,
-//! not the acceptance. The other tests run 5–11 s.
+//! run the issue's acceptance: the estimator's settle time (two beat periods of the
+//! converter's timer against the sample clock plus 10 s, at least 60 s: 60–83 s), then 60 s
+//! measured, so 125–148 s each with the start. `SERIAL_SOAK_S=600` measures longer; a value under 60 is a
+//! quick check, not the acceptance. `SERIAL_TRACE_DIR=DIR` writes each timing test's samples
+//! there (to replay the estimator offline). The other tests run 5–11 s.
 
 use anyhow::{Context, Result};
 use mti_schemas::RawImuSample;
@@ -129,6 +130,38 @@ fn percentile(mut v: Vec<f64>, p: f64) -> f64 {
         .unwrap_or(f64::NAN)
 }
 
+/// `SERIAL_TRACE_DIR`: one CSV line per sample, `stf,recv_ns,stamp_ns,true_ns`, in
+/// `DIR/serial-{rate}hz-{burst_ms}ms-{pid}-{t}.csv`, to replay the stamp estimator offline.
+fn write_trace(
+    dir: &std::path::Path,
+    rate: u32,
+    burst_ms: u32,
+    s: &[RawImuSample],
+    by_stf: &HashMap<u32, &Sent>,
+) -> Result<()> {
+    use std::io::Write;
+    std::fs::create_dir_all(dir)?;
+    let t = s.first().map_or(0, |x| x.recv_ns);
+    let path = dir.join(format!(
+        "serial-{rate}hz-{burst_ms}ms-{}-{t}.csv",
+        std::process::id()
+    ));
+    let mut f = std::io::BufWriter::new(std::fs::File::create(&path)?);
+    for x in s {
+        let truth = by_stf
+            .get(&(x.sample_time_fine as u32))
+            .map_or(0, |t| t.t_ns);
+        writeln!(
+            f,
+            "{},{},{},{truth}",
+            x.sample_time_fine, x.recv_ns, x.stamp_ns
+        )?;
+    }
+    f.flush()?;
+    eprintln!("trace: {}", path.display());
+    Ok(())
+}
+
 /// The timing tests run one at a time: each is a real-time pair of processes whose stamp
 /// errors are scheduling latencies, and two of them side by side on 2 cores measure each other.
 static TIMING: std::sync::Mutex<()> = std::sync::Mutex::new(());
@@ -158,12 +191,17 @@ fn no_loss_and_stamps(rate: u32, burst_ms: u32, settle_s: f64, limit_ns: f64) ->
         s.len(),
         r.driver_log
     );
+    let by_stf: HashMap<u32, &Sent> = r.sent.iter().map(|x| (x.stf, x)).collect();
+    if let Some(dir) = std::env::var_os("SERIAL_TRACE_DIR") {
+        write_trace(&PathBuf::from(dir), rate, burst_ms, s, &by_stf)?;
+    }
     for w in s.windows(2) {
         assert_eq!(w[1].seq, w[0].seq + 1, "seq gap at {rate} Hz");
         assert_eq!(
             w[1].packet_counter,
             w[0].packet_counter + 1,
-            "lost frame at {rate} Hz"
+            "lost frame at {rate} Hz; emulator log:\n{}",
+            r.emulator_log
         );
         assert_eq!(
             w[1].sample_time_fine - w[0].sample_time_fine,
@@ -173,7 +211,6 @@ fn no_loss_and_stamps(rate: u32, burst_ms: u32, settle_s: f64, limit_ns: f64) ->
     }
     assert_eq!(logged(&r.driver_log, "lost_frames"), Some(0));
     // Every frame the emulator sent between the first and last sample arrived.
-    let by_stf: HashMap<u32, &Sent> = r.sent.iter().map(|x| (x.stf, x)).collect();
     let first = s[0].sample_time_fine as u32;
     let last = s[s.len() - 1].sample_time_fine as u32;
     let sent_in: Vec<_> = r
@@ -251,35 +288,32 @@ fn beat_s(rate: u32) -> f64 {
 }
 
 /// When the stamp estimator has settled with 16 ms bursts at `rate`, s after the first
-/// sample: its line is a chord between tight window minima in the first and the last third
-/// of its memory (`driver/src/source/clock.rs`), right once a third of the elapsed time
-/// spans a beat period, so three beat periods; one more in case a scheduling delay spoiled
-/// one beat's bottom (seen on a loaded machine at 400 Hz), plus 10 s for the first windows.
-/// 156 s at 100 Hz, 46 s at 400 Hz, 83 s at 1000 Hz.
+/// sample: its line rests on the sawtooth's bottoms (`driver/src/source/clock.rs`), right once
+/// they span 25 s: two bottoms at 100 Hz (at most two beat periods), three or four at 400 and
+/// 1000 Hz; so two beat periods plus 10 s, at least 60 s. 83 s at 100 Hz, 60 s at 400 and
+/// 1000 Hz.
 fn burst_settle_s(rate: u32) -> f64 {
-    4.0 * beat_s(rate) + 10.0
+    (2.0 * beat_s(rate) + 10.0).max(60.0)
 }
 
-/// The bound asserted on every CI run: p99 of `|stamp − true sample instant|` under 150 µs.
-/// The issue asks for 100 µs; measured p99 is 24–102 µs (a clean-clone CI run once gave
-/// 101.6 µs at 100 Hz with p50 74 µs): what remains after settling is the smallest pty +
-/// scheduler latency at the beat bottoms, a bias no estimator can see from the host. 100 µs is
-/// met in most runs, not reliably, so CI asserts the margin the no-burst test has.
-const STAMP_P99_NS: f64 = 150_000.0;
+/// The issue's bound, asserted on every run: p99 of `|stamp − true sample instant|` under
+/// 100 µs. What remains after settling is the smallest pty + scheduler latency the bottoms
+/// see, a bias no estimator can see from the host: 40–60 µs p99 replayed from runs on a
+/// machine loaded to a load average of 7 (`SERIAL_TRACE_DIR`).
+const STAMP_P99_NS: f64 = 100_000.0;
 
 #[test]
-#[ignore = "flaky in clean CI runs (p99 101.6 µs, then over 150 µs): issue 4; run with --ignored"]
-fn no_loss_and_stamps_within_150_us_at_100_hz_in_16_ms_bursts() -> Result<()> {
+fn no_loss_and_stamps_within_100_us_at_100_hz_in_16_ms_bursts() -> Result<()> {
     no_loss_and_stamps(100, 16, burst_settle_s(100), STAMP_P99_NS)
 }
 
 #[test]
-fn no_loss_and_stamps_within_150_us_at_400_hz_in_16_ms_bursts() -> Result<()> {
+fn no_loss_and_stamps_within_100_us_at_400_hz_in_16_ms_bursts() -> Result<()> {
     no_loss_and_stamps(400, 16, burst_settle_s(400), STAMP_P99_NS)
 }
 
 #[test]
-fn no_loss_and_stamps_within_150_us_at_1000_hz_in_16_ms_bursts() -> Result<()> {
+fn no_loss_and_stamps_within_100_us_at_1000_hz_in_16_ms_bursts() -> Result<()> {
     no_loss_and_stamps(1000, 16, burst_settle_s(1000), STAMP_P99_NS)
 }
 
