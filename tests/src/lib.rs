@@ -1,6 +1,9 @@
 //! Harness for the multi-process integration tests: an isolated iceoryx2 instance per test
 //! (unique prefix and root path, removed afterwards), and child processes of the real
-//! binaries that are killed when the test ends.
+//! binaries that are killed when the test ends. [`serial`]: the emulator + serial driver
+//! runs of the serial tests.
+
+pub mod serial;
 
 use anyhow::{Context, Result, bail};
 use mti_client::Client;

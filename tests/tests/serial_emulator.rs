@@ -8,109 +8,21 @@
 
 use anyhow::{Context, Result};
 use mti_schemas::RawImuSample;
-use mti_tests::{Instance, Proc};
+use mti_tests::Instance;
+use mti_tests::serial::{self, Run, Sent, logged, spawn_driver, spawn_emulator};
 use std::collections::HashMap;
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-/// One frame the emulator produced (its `--log-sent` line).
-#[derive(Debug, Clone, Copy)]
-struct Sent {
-    pc: u16,
-    stf: u32,
-    t_ns: u64,
-    corrupted: bool,
-    dropped: bool,
-    unplugged: bool,
-}
-
-fn read_sent(path: &PathBuf) -> Result<Vec<Sent>> {
-    let text = std::fs::read_to_string(path).context("reading the sent log")?;
-    text.lines()
-        .map(|l| {
-            let v: serde_json::Value = serde_json::from_str(l)?;
-            let u = |k: &str| v[k].as_u64().unwrap_or(0);
-            let b = |k: &str| v[k].as_bool().unwrap_or(false);
-            Ok(Sent {
-                pc: u("pc") as u16,
-                stf: u("stf") as u32,
-                t_ns: u("t_ns"),
-                corrupted: b("corrupted"),
-                dropped: b("dropped"),
-                unplugged: b("unplugged"),
-            })
-        })
-        .collect()
-}
-
-struct Run {
-    samples: Vec<RawImuSample>,
-    sent: Vec<Sent>,
-    driver_log: String,
-    emulator_log: String,
-}
-
-/// Starts the emulator and the driver, collects raw samples for `secs`, stops both.
+/// Starts the emulator (seed 3, `emu` options) and the driver (`driver` options), collects
+/// the valid raw samples received for `secs`, stops both.
 fn run(emu: &[&str], driver: &[&str], secs: f64) -> Result<Run> {
-    let inst = Instance::new("")?;
-    let link = inst.dir().join("tty");
-    let sent = inst.dir().join("sent.jsonl");
-    let link_s = link.display().to_string();
-    let sent_s = sent.display().to_string();
-    let mut args = vec![
-        "emulate",
-        "--pty",
-        &link_s,
-        "--log-sent",
-        &sent_s,
-        "--seed",
-        "3",
-    ];
-    args.extend_from_slice(emu);
-    let mut emulator = inst.spawn("mti-driver", &args)?;
-    let deadline = Instant::now() + Duration::from_secs(5);
-    while std::fs::symlink_metadata(&link).is_err() {
-        anyhow::ensure!(Instant::now() < deadline, "the emulator made no link");
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    let client = inst.client()?;
-    let mut sub = client.subscribe_raw()?;
-    let mut dargs = vec!["--source", "serial", "--port", &link_s];
-    dargs.extend_from_slice(driver);
-    let mut drv = inst.spawn("mti-driver", &dargs)?;
-    let mut samples = Vec::new();
-    let end = Instant::now() + Duration::from_secs_f64(secs);
-    while Instant::now() < end {
-        if let Some(s) = sub.recv_timeout(Duration::from_millis(100))? {
-            samples.push(*s);
-        }
-    }
-    stop(&mut drv)?;
-    stop(&mut emulator)?;
-    Ok(Run {
-        samples,
-        sent: read_sent(&sent)?,
-        driver_log: drv.log_text(),
-        emulator_log: emulator.log_text(),
-    })
-}
-
-fn stop(p: &mut Proc) -> Result<()> {
-    p.signal(libc::SIGTERM);
-    let code = p.wait_exit(Duration::from_secs(5))?;
-    anyhow::ensure!(code == Some(0), "exit {code:?}: {}", p.log_text());
-    Ok(())
-}
-
-/// The number after `key=` in the last line of `log` that has it.
-fn logged(log: &str, key: &str) -> Option<u64> {
-    let pat = format!("{key}=");
-    log.lines().rev().find_map(|l| {
-        let rest = &l[l.find(&pat)? + pat.len()..];
-        rest.split(|c: char| !c.is_ascii_digit())
-            .next()?
-            .parse()
-            .ok()
+    serial::run(&serial::Setup {
+        seed: 3,
+        emulator: emu,
+        driver,
+        secs,
+        every_published: false,
     })
 }
 
@@ -446,23 +358,8 @@ fn an_unplugged_device_is_reopened_and_the_gap_is_counted() -> Result<()> {
 #[test]
 fn an_output_the_baud_rate_cannot_carry_stops_the_driver_with_the_reason() -> Result<()> {
     let inst = Instance::new("")?;
-    let link = inst.dir().join("tty");
-    let link_s = link.display().to_string();
-    let _emulator = inst.spawn(
-        "mti-driver",
-        &["emulate", "--pty", &link_s, "--baud", "115200"],
-    )?;
-    let deadline = Instant::now() + Duration::from_secs(5);
-    while std::fs::symlink_metadata(&link).is_err() {
-        anyhow::ensure!(Instant::now() < deadline, "the emulator made no link");
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    let mut drv = inst.spawn(
-        "mti-driver",
-        &[
-            "--source", "serial", "--port", &link_s, "--baud", "115200", "--rate", "1000",
-        ],
-    )?;
+    let (_emulator, link) = spawn_emulator(&inst, &["--baud", "115200"])?;
+    let mut drv = spawn_driver(&inst, &link, &["--baud", "115200", "--rate", "1000"])?;
     let code = drv.wait_exit(Duration::from_secs(15))?;
     let log = drv.log_text();
     assert_eq!(code, Some(1), "{log}");

@@ -17,184 +17,22 @@
 //! unplug/replug loop with the line faults on for 18 s. About 25 s each, run side by side.
 
 use anyhow::{Context, Result, bail, ensure};
-use mti_schemas::RawImuSample;
-use mti_tests::{Instance, Proc};
+use mti_tests::serial::{self, Run, Sent, count_in, final_count};
 use std::collections::{BTreeSet, HashMap};
-use std::path::Path;
-use std::time::{Duration, Instant};
-
-/// One frame the emulator produced: a line of its `--log-sent`.
-#[derive(Debug, Clone, Copy, Default)]
-struct Sent {
-    pc: u16,
-    stf: u32,
-    t_ns: u64,
-    corrupted: bool,
-    dropped: bool,
-    byte_dropped: bool,
-    unplugged: bool,
-    line_dropped: bool,
-    garbage: u64,
-    false_preamble: u64,
-    split: u64,
-    skipped_bytes: u64,
-    bad_checksums: u64,
-    bad_headers: u64,
-    unread: bool,
-}
-
-impl Sent {
-    /// Reached the host intact: a conforming driver publishes it.
-    fn clean(&self) -> bool {
-        !(self.corrupted
-            || self.dropped
-            || self.byte_dropped
-            || self.unplugged
-            || self.line_dropped)
-    }
-
-    /// What a conforming decoder counted for this write: bytes skipped, bad checksums, bad
-    /// headers.
-    fn counts(&self) -> [u64; 3] {
-        [self.skipped_bytes, self.bad_checksums, self.bad_headers]
-    }
-}
-
-fn read_sent(path: &Path) -> Result<Vec<Sent>> {
-    let text = std::fs::read_to_string(path).context("reading the sent-frames log")?;
-    text.lines()
-        .enumerate()
-        .map(|(i, l)| {
-            let v: serde_json::Value =
-                serde_json::from_str(l).with_context(|| format!("log line {}: {l}", i + 1))?;
-            let u = |k: &str| {
-                v[k].as_u64()
-                    .with_context(|| format!("log line {}: no number {k}: {l}", i + 1))
-            };
-            let b = |k: &str| {
-                v[k].as_bool()
-                    .with_context(|| format!("log line {}: no bool {k}: {l}", i + 1))
-            };
-            Ok(Sent {
-                pc: u16::try_from(u("pc")?)?,
-                stf: u32::try_from(u("stf")?)?,
-                t_ns: u("t_ns")?,
-                corrupted: b("corrupted")?,
-                dropped: b("dropped")?,
-                byte_dropped: b("byte_dropped")?,
-                unplugged: b("unplugged")?,
-                line_dropped: b("line_dropped")?,
-                garbage: u("garbage")?,
-                false_preamble: u("false_preamble")?,
-                split: u("split")?,
-                skipped_bytes: u("skipped_bytes")?,
-                bad_checksums: u("bad_checksums")?,
-                bad_headers: u("bad_headers")?,
-                unread: b("unread")?,
-            })
-        })
-        .collect()
-}
-
-struct Run {
-    samples: Vec<RawImuSample>,
-    sent: Vec<Sent>,
-    driver_log: String,
-    emulator_log: String,
-}
-
-fn stop(p: &mut Proc) -> Result<()> {
-    p.signal(libc::SIGTERM);
-    let code = p.wait_exit(Duration::from_secs(5))?;
-    ensure!(code == Some(0), "exit {code:?}: {}", p.log_text());
-    Ok(())
-}
 
 /// Starts the emulator (seed `seed`, `emu` options) and the driver at 921600 Bd and `rate`
-/// Hz, records every raw sample for `secs`, stops the driver, then the emulator.
+/// Hz, records every raw sample published for `secs`, stops the driver, then the emulator.
 fn run(seed: u64, emu: &[&str], rate: u32, secs: f64) -> Result<Run> {
-    let inst = Instance::new("")?;
-    let link = inst.dir().join("tty");
-    let sent = inst.dir().join("sent.jsonl");
-    let (link_s, sent_s, seed_s) = (
-        link.display().to_string(),
-        sent.display().to_string(),
-        seed.to_string(),
-    );
-    let mut args = vec![
-        "emulate",
-        "--pty",
-        &link_s,
-        "--log-sent",
-        &sent_s,
-        "--seed",
-        &seed_s,
-        "--baud",
-        "921600",
-    ];
-    args.extend_from_slice(emu);
-    let mut emulator = inst.spawn("mti-driver", &args)?;
-    let deadline = Instant::now() + Duration::from_secs(5);
-    while std::fs::symlink_metadata(&link).is_err() {
-        ensure!(
-            Instant::now() < deadline,
-            "the emulator made no link: {}",
-            emulator.log_text()
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    let client = inst.client()?;
-    let mut sub = client.subscribe_raw()?;
-    // Record what was published, even a sample with a non-finite value.
-    sub.set_reject_invalid(false);
+    let mut emulator = vec!["--baud", "921600"];
+    emulator.extend_from_slice(emu);
     let rate_s = rate.to_string();
-    let mut drv = inst.spawn(
-        "mti-driver",
-        &[
-            "--source", "serial", "--port", &link_s, "--baud", "921600", "--rate", &rate_s,
-        ],
-    )?;
-    let mut samples = Vec::new();
-    let end = Instant::now() + Duration::from_secs_f64(secs);
-    while Instant::now() < end {
-        if let Some(s) = sub.recv_timeout(Duration::from_millis(100))? {
-            samples.push(*s);
-        }
-    }
-    stop(&mut drv)?;
-    while let Some(s) = sub.try_recv()? {
-        samples.push(*s);
-    }
-    stop(&mut emulator)?;
-    Ok(Run {
-        samples,
-        sent: read_sent(&sent)?,
-        driver_log: drv.log_text(),
-        emulator_log: emulator.log_text(),
+    serial::run(&serial::Setup {
+        seed,
+        emulator: &emulator,
+        driver: &["--baud", "921600", "--rate", &rate_s],
+        secs,
+        every_published: true,
     })
-}
-
-/// The number after `key=` in the driver's final `serial source stopped` line.
-fn final_count(log: &str, key: &str) -> Result<u64> {
-    count_in(log, "serial source stopped", key)
-}
-
-/// The number after `key=` in the last line of `log` that holds `marker`.
-fn count_in(log: &str, marker: &str, key: &str) -> Result<u64> {
-    let line = log
-        .lines()
-        .rev()
-        .find(|l| l.contains(marker))
-        .with_context(|| format!("no `{marker}` line in:\n{log}"))?;
-    let pat = format!(" {key}=");
-    let rest = line
-        .find(&pat)
-        .and_then(|i| line.get(i + pat.len()..))
-        .with_context(|| format!("no {key} in: {line}"))?;
-    rest.split(|c: char| !c.is_ascii_digit())
-        .next()
-        .and_then(|n| n.parse().ok())
-        .with_context(|| format!("{key} is not a number in: {line}"))
 }
 
 /// What a run showed, for the report line and the per-test checks.
