@@ -60,16 +60,9 @@ enum Command {
 }
 
 fn main() -> std::process::ExitCode {
-    let cli = match Cli::try_parse() {
+    let cli: Cli = match mti_schemas::logging::parse_cli("mti-filter") {
         Ok(cli) => cli,
-        // help, version, and the help shown when no command is given: clap prints them
-        Err(e)
-            if !e.use_stderr()
-                || e.kind() == clap::error::ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand =>
-        {
-            e.exit()
-        }
-        Err(e) => return mti_schemas::logging::usage_error("mti-filter", &e.render().to_string()),
+        Err(status) => return status,
     };
     mti_schemas::logging::init(cli.verbose as i8 - cli.quiet as i8);
     mti_schemas::logging::exit_code("mti-filter", run(cli))

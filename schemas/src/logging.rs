@@ -53,6 +53,23 @@ pub fn exit_code<E: AsRef<dyn std::error::Error + Send + Sync + 'static>>(
     }
 }
 
+/// Parses the process's command line as `T` for the binary `program`. Help and version
+/// requests (and the help shown when no command is given) are printed by clap, which exits;
+/// a refused command line is reported by [`usage_error`] and its status returned as `Err`.
+#[cfg(feature = "cli")]
+pub fn parse_cli<T: clap::Parser>(program: &str) -> Result<T, std::process::ExitCode> {
+    match T::try_parse() {
+        Ok(cli) => Ok(cli),
+        Err(e)
+            if !e.use_stderr()
+                || e.kind() == clap::error::ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand =>
+        {
+            e.exit()
+        }
+        Err(e) => Err(usage_error(program, &e.render().to_string())),
+    }
+}
+
 /// Reports a command line that clap refused, from clap's rendered message, as one line
 /// `<program>: error: <what clap said> (see --help)` and returns clap's usage status (2). Help
 /// and version requests are not errors; print those with clap's own `exit`.
