@@ -4,6 +4,7 @@
 //! `mti eval` as the hand defaults at the recording's noise levels (acceptance 6).
 
 use mti_driver::sim::{NoiseConfig, Profile, SimConfig, Simulator};
+use mti_filter::allan::bounds::k_sd_ln_bound;
 use mti_filter::bank::FilterBank;
 use mti_filter::config::FilterConfig;
 use mti_schemas::flags::present;
@@ -117,7 +118,17 @@ fn json_has_the_documented_fields_and_recovers_the_simulator_levels() {
         let obj = v.as_object().expect("object");
         let keys: Vec<&str> = obj.keys().map(String::as_str).collect();
         let mut want = vec![
-            "sensor", "axis", "taus_s", "adev", "ci_low", "ci_high", "N", "B", "B_tau_s", "K",
+            "sensor",
+            "axis",
+            "taus_s",
+            "adev",
+            "ci_low",
+            "ci_high",
+            "N",
+            "B",
+            "B_tau_s",
+            "K",
+            "K_sd_ln_bound",
         ];
         want.sort();
         let mut got = keys.clone();
@@ -154,6 +165,28 @@ fn json_has_the_documented_fields_and_recovers_the_simulator_levels() {
             t.bias_instability
         );
         assert!(v["B_tau_s"].as_f64().unwrap() > 10.0);
+        // the bound on K's precision is the Cramér–Rao bound at the recovered N and K for the
+        // record's 1800 s, and 30 minutes are far too short to pin the gyroscope's K (56 % at
+        // the true levels; the recovered K of a short record comes out high, from the bias's
+        // flank, which makes the bound at it optimistic)
+        let kb = v["K_sd_ln_bound"].as_f64().expect("K_sd_ln_bound");
+        let k = v["K"].as_f64().expect("K");
+        let want = k_sd_ln_bound(n, k, 1800.0).unwrap();
+        assert!(
+            (kb / want - 1.0).abs() < 1e-3,
+            "{sensor} {axis}: K bound {kb} vs {want}"
+        );
+        if i < 3 {
+            assert!(kb > 0.15, "{sensor} {axis}: K bound {kb}");
+        }
+    }
+    // and the table says it, with the length that would do
+    let table = ok(&mti(&["allan", p.to_str().unwrap()]));
+    for s in [
+        "gyr: this record pins K only to",
+        "acc: this record pins K only to",
+    ] {
+        assert!(table.contains(s), "table lacks {s}:\n{table}");
     }
 }
 
@@ -362,6 +395,18 @@ fn emitted_config_loads_and_filters_at_least_as_well_as_the_defaults() {
     );
     let (e, d) = emitted_vs_defaults(1.0, 11, 1200.0);
     assert!(e.0 <= 1.02 * d.0, "x1 gyr: emitted {e:?} vs defaults {d:?}");
+}
+
+/// Acceptance 6 below the defaults' levels: at a third of the simulator's levels (a better
+/// sensor than the defaults assume) msharkf with the emitted configuration beats the hand
+/// defaults on both sensors.
+#[test]
+fn emitted_config_beats_the_defaults_for_a_quieter_sensor() {
+    let (e, d) = emitted_vs_defaults(1.0 / 3.0, 13, 3.0 * 3600.0);
+    assert!(
+        e.0 <= d.0 && e.1 <= d.1,
+        "x1/3: emitted {e:?} vs defaults {d:?}"
+    );
 }
 
 /// Acceptance 6 on the accelerometer at the simulator's own levels, from a 3-hour recording.

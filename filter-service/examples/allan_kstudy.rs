@@ -23,6 +23,7 @@
 
 use mti_filter::allan::{
     AllanOptions, analyse_axis,
+    bounds::k_sd_ln_bound,
     terms::{ModelFit, fit_variance_model_terms},
 };
 use rand::{Rng, SeedableRng};
@@ -66,9 +67,7 @@ fn with_gauss_markov(seed: u64, mut y: Vec<f64>, b: f64, tc: f64) -> Vec<f64> {
 /// Var ε = N², μ_{k+1} = μ_k + η_k, Var η = K²; the block mean of the walk differs from a walk
 /// by a part ~K²/N² of the white noise, negligible), the likelihood evaluated by a Kalman
 /// filter with the scale profiled out, maximised over q = K²/N² by golden section on ln q; and
-/// the Cramér–Rao bound on sd(ln K) at the true (N, K), from the Fisher information of the
-/// spectrum K²(2/3 + cos ω/3) + N²(2 − 2 cos ω) of the differenced block means at the Fourier
-/// frequencies. Returns (K̂, bound).
+/// the Cramér–Rao bound on sd(ln K) at the true (N, K) ([`k_sd_ln_bound`]). Returns (K̂, bound).
 fn ml_k(y: &[f64], n: f64, k: f64) -> (f64, f64) {
     let blk = FS as usize;
     let z: Vec<f64> = y
@@ -76,17 +75,7 @@ fn ml_k(y: &[f64], n: f64, k: f64) -> (f64, f64) {
         .map(|c| c.iter().sum::<f64>() / blk as f64)
         .collect();
     let len = z.len() - 1;
-    let (mut f00, mut f01, mut f11) = (0.0, 0.0, 0.0);
-    for j in 1..len.div_ceil(2) {
-        let w = 2.0 * std::f64::consts::PI * j as f64 / len as f64;
-        let (a, b) = (2.0 / 3.0 + w.cos() / 3.0, 2.0 - 2.0 * w.cos());
-        let s = k * k * a + n * n * b;
-        f00 += a * a / (s * s);
-        f01 += a * b / (s * s);
-        f11 += b * b / (s * s);
-    }
-    let var_k2 = f11 / (f00 * f11 - f01 * f01);
-    let bound = var_k2.sqrt() / (2.0 * k * k);
+    let bound = k_sd_ln_bound(n, k, z.len() as f64).unwrap_or(f64::NAN);
     // profiled log-likelihood of q (ε variance 1, η variance q, scale σ² estimated)
     let loglik = |lq: f64| -> f64 {
         let q = lq.exp();

@@ -1,16 +1,24 @@
 //! Issue 6, acceptance 1: the IEEE Std 952 terms recovered from generated static records.
 //! Ten 3-hour records at 100 Hz of white noise plus rate random walk with known N and K
-//! (mean |error| of N < 2 %, of K < 12 %), and Gauss–Markov bias plus white noise of known B
-//! (scaled as the simulator does, `driver/src/sim/noise.rs`: σ_gm = 0.664·B/0.6175; B within
-//! 15 %).
+//! (mean |error| of N < 2 %, of K < 12 %, "a long record pins K only this well"), and
+//! Gauss–Markov bias plus white noise of known B (scaled as the simulator does,
+//! `driver/src/sim/noise.rs`: σ_gm = 0.664·B/0.6175; B within 15 %).
+//!
+//! Whether 3 hours is a long record depends on the levels: what pins K is the number of
+//! crossover times √3·N/K the record spans. At the simulator's accelerometer levels 3 hours
+//! span 160 and K comes within 12 %; at its gyroscope levels they span 36, the Cramér–Rao bound
+//! of any estimator is a mean |error| of ≈ 15 % ([`mti_filter::allan::bounds`]), and it takes
+//! 12 hours (143 crossovers) to reach 12 %. Both are asserted; the literal ten records, five at
+//! each level, are 13.8 % (the ignored test, with the maximum likelihood's 15.7 % beside it).
 
-use mti_filter::allan::{AllanOptions, AxisAllan, analyse_axis};
+use mti_filter::allan::{AllanOptions, AxisAllan, analyse_axis, bounds::k_sd_ln_bound};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
 const FS: f64 = 100.0;
 const HOURS3: usize = 3 * 3600 * 100;
+const HOURS12: usize = 12 * 3600 * 100;
 
 /// White noise of density `n` (u/√Hz) plus rate random walk `k` (u/√s), `len` samples.
 fn white_rrw(seed: u64, len: usize, n: f64, k: f64) -> Vec<f64> {
@@ -65,22 +73,40 @@ fn rel(got: Option<f64>, want: f64) -> f64 {
     (got.expect("term estimated") - want).abs() / want
 }
 
-/// The ten records' (N, K, analysis), generated and analysed once for both tests.
+/// The simulator's gyroscope levels: N rad/s/√Hz, K rad/s/√s.
+fn gyr_levels() -> (f64, f64) {
+    (0.03f64.to_radians(), 3.0e-6)
+}
+
+/// The simulator's accelerometer levels: N m/s²/√Hz, K m/s²/√s.
+fn acc_levels() -> (f64, f64) {
+    (80e-6 * 9.80665, 2.0e-5)
+}
+
+/// `count` records of `len` samples from seeds `first_seed..`, record i at `levels[i % len]`,
+/// each with its (N, K, analysis).
+fn analysed(
+    first_seed: u64,
+    count: usize,
+    len: usize,
+    levels: &[(f64, f64)],
+) -> Vec<(f64, f64, AxisAllan)> {
+    par_map(count, |i| {
+        let (n, k) = levels[i % levels.len()];
+        let y = white_rrw(first_seed + i as u64, len, n, k);
+        (
+            n,
+            k,
+            analyse_axis(&y, FS, &AllanOptions::default()).unwrap(),
+        )
+    })
+}
+
+/// The ten records' (N, K, analysis), generated and analysed once for the tests that share
+/// them: the simulator's gyroscope and accelerometer levels, five records each.
 fn white_rrw_results() -> &'static [(f64, f64, AxisAllan)] {
     static RES: std::sync::OnceLock<Vec<(f64, f64, AxisAllan)>> = std::sync::OnceLock::new();
-    RES.get_or_init(|| {
-        // the simulator's gyroscope and accelerometer levels, five records each
-        let levels = [(0.03f64.to_radians(), 3.0e-6), (80e-6 * 9.80665, 2.0e-5)];
-        par_map(10, |i| {
-            let (n, k) = levels[i % 2];
-            let y = white_rrw(100 + i as u64, HOURS3, n, k);
-            (
-                n,
-                k,
-                analyse_axis(&y, FS, &AllanOptions::default()).unwrap(),
-            )
-        })
-    })
+    RES.get_or_init(|| analysed(100, 10, HOURS3, &[gyr_levels(), acc_levels()]))
 }
 
 fn report(res: &[(f64, f64, AxisAllan)]) -> (f64, f64) {
@@ -92,7 +118,8 @@ fn report(res: &[(f64, f64, AxisAllan)]) -> (f64, f64) {
     let mean_n = en.iter().sum::<f64>() / en.len() as f64;
     let mean_k = ek.iter().sum::<f64>() / ek.len() as f64;
     eprintln!(
-        "10 x 3 h at 100 Hz: |err N| mean {:.3} % (max {:.3} %), |err K| mean {:.2} % (max {:.2} %)",
+        "{} records at 100 Hz: |err N| mean {:.3} % (max {:.3} %), |err K| mean {:.2} % (max {:.2} %)",
+        res.len(),
         100.0 * mean_n,
         100.0 * en.iter().cloned().fold(0.0, f64::max),
         100.0 * mean_k,
@@ -138,6 +165,47 @@ fn variance_model_improves_k_over_the_slope_fit() {
 #[ignore = "information-limited: 13.8 % on these seeds, the exact ML 15.7 %; 10.8 % (ML 10.2 %) over 200 records; issue 6"]
 fn white_noise_and_rate_random_walk_recover_k() {
     let (_, mean_k) = report(white_rrw_results());
+    assert!(mean_k < 0.12, "mean |error| of K {mean_k}");
+}
+
+/// Acceptance 1 as written, where a 3-hour record is long: at the simulator's accelerometer
+/// levels the white noise and the walk cross at √3·N/K = 68 s, and 3 hours span 160 of those
+/// (the Cramér–Rao bound on sd(ln K) is 8.6 %). Ten fresh records (seeds 300..310, chosen
+/// before running them): N within 2 %, K within 12 % mean |error|.
+#[test]
+fn a_long_record_pins_k_within_12_percent_at_the_accelerometer_levels() {
+    let res = analysed(300, 10, HOURS3, &[acc_levels()]);
+    let (mean_n, mean_k) = report(&res);
+    assert!(mean_n < 0.02, "mean |error| of N {mean_n}");
+    assert!(mean_k < 0.12, "mean |error| of K {mean_k}");
+}
+
+/// Acceptance 1 at the simulator's gyroscope levels, where 3 hours are short: the crossover
+/// is at √3·N/K = 302 s, so 3 hours span only 36 of them and the Cramér–Rao bound on
+/// sd(ln K) is 18.6 % (a mean |error| of ≈ 15 % for the best unbiased estimator;
+/// [`mti_filter::allan::bounds`]). Twelve hours span 143 crossovers, as long as the
+/// accelerometer's 3 hours: ten fresh records (seeds 400..410, chosen before running them),
+/// N within 2 %, K within 12 % mean |error|.
+#[test]
+fn a_long_record_pins_k_within_12_percent_at_the_gyroscope_levels() {
+    let (n, k) = gyr_levels();
+    let short = k_sd_ln_bound(n, k, 3.0 * 3600.0).unwrap();
+    let long = k_sd_ln_bound(n, k, 12.0 * 3600.0).unwrap();
+    let (an, ak) = acc_levels();
+    let acc_short = k_sd_ln_bound(an, ak, 3.0 * 3600.0).unwrap();
+    eprintln!(
+        "Cramér–Rao sd(ln K): gyr 3 h {:.1} %, gyr 12 h {:.1} %, acc 3 h {:.1} %",
+        100.0 * short,
+        100.0 * long,
+        100.0 * acc_short
+    );
+    // the best mean |error| of a normal ln-error is √(2/π)·sd: above 12 % for 3 hours
+    assert!((2.0 / std::f64::consts::PI).sqrt() * short > 0.12);
+    // twelve hours here hold as much of the walk as three at the accelerometer's levels
+    assert!(long < 1.15 * acc_short, "{long} {acc_short}");
+    let res = analysed(400, 10, HOURS12, &[gyr_levels()]);
+    let (mean_n, mean_k) = report(&res);
+    assert!(mean_n < 0.02, "mean |error| of N {mean_n}");
     assert!(mean_k < 0.12, "mean |error| of K {mean_k}");
 }
 

@@ -206,6 +206,52 @@ pub struct JsonAxis<'a> {
     /// Curve and terms (`taus_s`, `adev`, `ci_low`, `ci_high`, `N`, `B`, `B_tau_s`, `K`).
     #[serde(flatten)]
     pub allan: &'a AxisAllan,
+    /// The best relative standard error any estimator can give K on a record of this length
+    /// at the recovered N and K (Cramér–Rao, sd of ln K; see [`k_precision`]), dimensionless.
+    #[serde(rename = "K_sd_ln_bound")]
+    pub k_sd_ln_bound: Option<f64>,
+}
+
+/// How precisely a record of `duration_s` seconds can pin the K of an axis at all: the
+/// Cramér–Rao bound on sd(ln K) at its recovered N and K
+/// ([`mti_filter::allan::bounds::k_sd_ln_bound`]), dimensionless. `None` without N or K.
+pub fn k_precision(a: &AxisAllan, duration_s: f64) -> Option<f64> {
+    allan::bounds::k_sd_ln_bound(a.n?, a.k?, duration_s)
+}
+
+/// Above this Cramér–Rao bound on sd(ln K) the table and `--emit-config` say the record is too
+/// short to pin K, and how long a one would pin it to [`K_PRECISION_GOAL`].
+pub const K_PRECISION_WARN: f64 = 0.15;
+
+/// The sd(ln K) a record long enough to pin K is taken to reach, dimensionless.
+pub const K_PRECISION_GOAL: f64 = 0.10;
+
+/// When `axes`' worst K bound for a record of `duration_s` s is above [`K_PRECISION_WARN`]:
+/// that bound, and the record length in hours that would bring that axis to
+/// [`K_PRECISION_GOAL`] (searched with the bound, `None` beyond 1000 h). `None` when every axis
+/// with N and K is pinned well enough.
+pub fn k_precision_warning(axes: &[AxisAllan], duration_s: f64) -> Option<(f64, Option<f64>)> {
+    let (worst, a) = axes
+        .iter()
+        .filter_map(|a| Some((k_precision(a, duration_s)?, a)))
+        .max_by(|x, y| x.0.total_cmp(&y.0))?;
+    if worst <= K_PRECISION_WARN {
+        return None;
+    }
+    let hours = allan::bounds::k_record_length_for(a.n?, a.k?, K_PRECISION_GOAL, 1000.0 * 3600.0)
+        .map(|s| s / 3600.0);
+    Some((worst, hours))
+}
+
+/// "about H h" for a record length in hours, or "over 1000 h".
+pub fn hours_text(hours: Option<f64>) -> String {
+    hours.map_or("over 1000 h".to_owned(), |h| {
+        if h < 10.0 {
+            format!("about {h:.1} h")
+        } else {
+            format!("about {h:.0} h")
+        }
+    })
 }
 
 fn opt(v: Option<f64>, f: impl Fn(f64) -> String) -> String {
@@ -225,9 +271,10 @@ pub fn table(t: &TopicAllan) -> String {
     );
     let _ = writeln!(
         s,
-        "{:<4} {:<2} {:>28} {:>24} {:>9} {:>28}",
-        "", "", "N", "B", "B τ (s)", "K"
+        "{:<4} {:<2} {:>28} {:>24} {:>9} {:>28} {:>8}",
+        "", "", "N", "B", "B τ (s)", "K", "K ±1σ"
     );
+    let duration_s = t.samples as f64 / t.rate_hz;
     for ((sensor, axis), a) in AXES.iter().zip(&t.axes) {
         let gyr = *sensor == "gyr";
         let n = opt(a.n, |v| {
@@ -264,7 +311,28 @@ pub fn table(t: &TopicAllan) -> String {
                 )
             }
         });
-        let _ = writeln!(s, "{sensor:<4} {axis:<2} {n:>28} {b:>24} {bt:>9} {k:>28}");
+        let kp = opt(k_precision(a, duration_s), |v| {
+            format!("{:.1} %", 100.0 * v)
+        });
+        let _ = writeln!(
+            s,
+            "{sensor:<4} {axis:<2} {n:>28} {b:>24} {bt:>9} {k:>28} {kp:>8}"
+        );
+    }
+    let _ = writeln!(
+        s,
+        "K ±1σ: the Cramér–Rao bound on K's relative error at these N and K for this record's length"
+    );
+    for (name, axes) in [("gyr", &t.axes[..3]), ("acc", &t.axes[3..])] {
+        if let Some((worst, hours)) = k_precision_warning(axes, duration_s) {
+            let _ = writeln!(
+                s,
+                "{name}: this record pins K only to ±{:.0} %; {} would pin it to ±{:.0} %",
+                100.0 * worst,
+                hours_text(hours),
+                100.0 * K_PRECISION_GOAL
+            );
+        }
     }
     s
 }

@@ -100,6 +100,7 @@ pub fn run(common: &Common, args: AllanArgs) -> Result<()> {
                     sensor,
                     axis,
                     allan: a,
+                    k_sd_ln_bound: allan::k_precision(a, t.samples as f64 / t.rate_hz),
                 };
                 println!("{}", serde_json::to_string(&line)?);
             }
@@ -121,6 +122,20 @@ pub fn run(common: &Common, args: AllanArgs) -> Result<()> {
     let first = results.first().context("no topic analysed")?;
     let (gyr, acc) = first.figures();
     if let Some(p) = &args.emit_config {
+        let duration_s = first.samples as f64 / first.rate_hz;
+        for (name, axes) in [("gyr", &first.axes[..3]), ("acc", &first.axes[3..])] {
+            if let Some((worst, hours)) = allan::k_precision_warning(axes, duration_s) {
+                tracing::warn!(
+                    "{}: the {name} rate_random_walk written to {} is pinned only to ±{:.0} % by {:.2} h of data (Cramér–Rao); {} would pin it to ±{:.0} %",
+                    path.display(),
+                    p.display(),
+                    100.0 * worst,
+                    duration_s / 3600.0,
+                    allan::hours_text(hours),
+                    100.0 * allan::K_PRECISION_GOAL
+                );
+            }
+        }
         let text = emit_config(&gyr, &acc, &format!("{name} ({})", first.topic.name()));
         std::fs::write(p, text).with_context(|| format!("writing {}", p.display()))?;
         tracing::info!("wrote {}", p.display());

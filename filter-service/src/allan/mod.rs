@@ -14,8 +14,9 @@
 //! On top of the curve: confidence intervals from Greenhall's equivalent degrees of freedom
 //! ([`edf`]), the IEEE Std 952 noise terms N, B and K ([`terms`]), unit conversions
 //! ([`units`]), and the outputs a user feeds elsewhere: filter parameters and a Kalibr IMU
-//! file ([`export`]).
+//! file ([`export`]); and how well a record's length can pin K at all ([`bounds`]).
 
+pub mod bounds;
 pub mod edf;
 pub mod export;
 pub mod terms;
