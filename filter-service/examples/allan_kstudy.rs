@@ -299,6 +299,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             mae(&mut v.iter().map(|x| x.1)),
             median(v.iter().map(|x| x.2).collect()),
         );
+        let mut ts: Vec<f64> = with.iter().map(|x| x.1).collect();
+        ts.sort_by(f64::total_cmp);
+        if !ts.is_empty() {
+            let q = |p: f64| ts[((ts.len() - 1) as f64 * p).round() as usize];
+            println!(
+                "{name}: model T quantiles 10/25/50/75/90 %: {:.0} {:.0} {:.0} {:.0} {:.0} s, mean |ln(T/60 s)| {:.1} %",
+                q(0.1),
+                q(0.25),
+                q(0.5),
+                q(0.75),
+                q(0.9),
+                100.0 * ts.iter().map(|t| (t / 60.0).ln().abs()).sum::<f64>() / ts.len() as f64
+            );
+        }
     }
     for (name, v) in ["gyr", "acc"].iter().zip(&ml_ref) {
         if v.is_empty() {
