@@ -156,6 +156,9 @@ pub struct Setup<'a> {
     /// (non-finite values), and those still queued when the driver stopped. Otherwise only
     /// the valid samples received within `secs`.
     pub every_published: bool,
+    /// Holds the driver off the CPU (SIGSTOP, then SIGCONT) for `.1` s at `.0` s into the
+    /// recording: a starved host, whose pty fills up and loses bytes on the line.
+    pub stall: Option<(f64, f64)>,
 }
 
 /// What a [`run`] recorded.
@@ -189,10 +192,20 @@ pub fn run(setup: &Setup) -> Result<Run> {
     }
     let mut drv = spawn_driver(&inst, &link, setup.driver)?;
     let mut samples = Vec::new();
-    let end = Instant::now() + Duration::from_secs_f64(setup.secs);
+    let t0 = Instant::now();
+    let end = t0 + Duration::from_secs_f64(setup.secs);
+    let mut stall = setup.stall;
     while Instant::now() < end {
         if let Some(s) = sub.recv_timeout(Duration::from_millis(100))? {
             samples.push(*s);
+        }
+        if let Some((at, len)) = stall
+            && t0.elapsed().as_secs_f64() >= at
+        {
+            drv.signal(libc::SIGSTOP);
+            std::thread::sleep(Duration::from_secs_f64(len));
+            drv.signal(libc::SIGCONT);
+            stall = None;
         }
     }
     stop(&mut drv)?;

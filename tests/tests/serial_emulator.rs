@@ -23,6 +23,7 @@ fn run(emu: &[&str], driver: &[&str], secs: f64) -> Result<Run> {
         driver,
         secs,
         every_published: false,
+        stall: None,
     })
 }
 

@@ -23,6 +23,17 @@ use std::collections::{BTreeSet, HashMap};
 /// Starts the emulator (seed `seed`, `emu` options) and the driver at 921600 Bd and `rate`
 /// Hz, records every raw sample published for `secs`, stops the driver, then the emulator.
 fn run(seed: u64, emu: &[&str], rate: u32, secs: f64) -> Result<Run> {
+    run_stalled(seed, emu, rate, secs, None)
+}
+
+/// [`run`], the driver held off the CPU as [`serial::Setup::stall`] says.
+fn run_stalled(
+    seed: u64,
+    emu: &[&str],
+    rate: u32,
+    secs: f64,
+    stall: Option<(f64, f64)>,
+) -> Result<Run> {
     let mut emulator = vec!["--baud", "921600"];
     emulator.extend_from_slice(emu);
     let rate_s = rate.to_string();
@@ -32,6 +43,7 @@ fn run(seed: u64, emu: &[&str], rate: u32, secs: f64) -> Result<Run> {
         driver: &["--baud", "921600", "--rate", &rate_s],
         secs,
         every_published: true,
+        stall,
     })
 }
 
@@ -161,6 +173,9 @@ fn driver_counts(log: &str) -> Result<[u64; 3]> {
     ])
 }
 
+/// Bytes of the longest frame the fault tests write (their MTData2 frames are 77 bytes).
+const FRAME_BYTES_MAX: u64 = 256;
+
 /// Without unplugs: the driver's decoder counts equal the emulator's up to the last published
 /// frame, plus at most what was written after it (read before the driver stopped, or not).
 fn check_counts_exact(r: &Run, m: &Matrix, period_ticks: u32) -> Result<[u64; 3]> {
@@ -188,11 +203,46 @@ fn check_counts_exact(r: &Run, m: &Matrix, period_ticks: u32) -> Result<[u64; 3]
     // Frames from before the set-up: their bytes, and replies' settling bytes, may count.
     let slack = if start > 0 { [1024, 16, 16] } else { [0; 3] };
     let got = driver_counts(&r.driver_log)?;
+    // A host that did not read in time loses bytes on the line (the pty's 20 KiB filled up:
+    // a driver held off the CPU for about half a second). What it then skipped cannot be
+    // predicted: the lost writes' own counts never happen, the write after each may have
+    // resolved bytes of the lost one, and a write cut short is skipped in part. Those frames
+    // are damaged ones in the matrix; here the counts become bounds: at least those of the
+    // other writes, at most all plus every byte of the lost writes and one bad checksum and
+    // header each.
+    let counted = &r.sent[start..last + 1 + read_after.len()];
+    let lost_on_line: Vec<usize> = (0..counted.len())
+        .filter(|&i| counted[i].line_dropped)
+        .collect();
+    let (lo, extra) = if lost_on_line.is_empty() {
+        (lo, [0; 3])
+    } else {
+        let near_loss = |i: usize| lost_on_line.iter().any(|&d| i == d || i == d + 1);
+        let kept: Vec<Sent> = counted[..=last - start]
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| !near_loss(*i))
+            .map(|(_, x)| *x)
+            .collect();
+        let n = lost_on_line.len() as u64;
+        let bytes: u64 = lost_on_line
+            .iter()
+            .map(|&i| counted[i].garbage + counted[i].false_preamble + FRAME_BYTES_MAX)
+            .sum();
+        eprintln!(
+            "note: {n} frames lost on the line (the driver did not read in time): decoder \
+             counts checked as bounds"
+        );
+        let kept = sum(&kept);
+        // hi = all the writes' counts plus the lost writes' worst case
+        let worst = [bytes, n, n];
+        (kept, std::array::from_fn(|k| lo[k] - kept[k] + worst[k]))
+    };
     for (k, name) in ["bytes_skipped", "bad_checksums", "bad_headers"]
         .iter()
         .enumerate()
     {
-        let hi = lo[k] + after[k] + before[k] + slack[k];
+        let hi = lo[k] + extra[k] + after[k] + before[k] + slack[k];
         ensure!(
             lo[k] <= got[k] && got[k] <= hi,
             "driver {name} {} not in [{}, {hi}] (emulator: {} up to the last published frame, \
@@ -227,29 +277,29 @@ fn check_every_cut(m: &Matrix) -> Result<()> {
     Ok(())
 }
 
+/// The emulator options of the line-fault runs: 2 % corrupted, 1 % dropped, 2 % with a byte
+/// deleted, 5 % behind a false preamble, 5 % behind up to 256 bytes of garbage, every frame
+/// written in two parts.
+const LINE_FAULTS: [&str; 13] = [
+    "--corrupt-rate",
+    "0.02",
+    "--drop-rate",
+    "0.01",
+    "--drop-bytes-rate",
+    "0.02",
+    "--false-preamble-rate",
+    "0.05",
+    "--garbage-rate",
+    "0.05",
+    "--garbage-max",
+    "256",
+    "--split-writes",
+];
+
 #[test]
 fn line_faults_lose_only_the_damaged_frames_and_are_counted_exactly() -> Result<()> {
     let rate = 400;
-    let r = run(
-        21,
-        &[
-            "--corrupt-rate",
-            "0.02",
-            "--drop-rate",
-            "0.01",
-            "--drop-bytes-rate",
-            "0.02",
-            "--false-preamble-rate",
-            "0.05",
-            "--garbage-rate",
-            "0.05",
-            "--garbage-max",
-            "256",
-            "--split-writes",
-        ],
-        rate,
-        20.0,
-    )?;
+    let r = run(21, &LINE_FAULTS, rate, 20.0)?;
     let m = check_matrix(&r)?;
     ensure!(
         r.samples.len() > 6000,
@@ -284,6 +334,47 @@ fn line_faults_lose_only_the_damaged_frames_and_are_counted_exactly() -> Result<
         m.false_preambles,
         m.garbage_floods,
         m.split_offsets.last().copied().unwrap_or(0),
+        got[0],
+        got[1],
+        got[2]
+    );
+    Ok(())
+}
+
+/// A host that stops reading: the driver held off the CPU for 1.5 s at 400 Hz with the line
+/// faults on. The pty fills (20 KiB, about half a second of this stream) and the emulator
+/// loses the rest on the line. Afterwards every clean frame is published again, the line's
+/// losses are among the damaged frames the driver counts in `lost_frames`, and the decoder
+/// counts stay within their bounds.
+#[test]
+fn a_stalled_host_loses_only_what_the_line_dropped_and_resumes() -> Result<()> {
+    let rate = 400;
+    let r = run_stalled(24, &LINE_FAULTS, rate, 16.0, Some((6.0, 1.5)))?;
+    let m = check_matrix(&r)?;
+    let first = m.idx[0];
+    let last = m.idx[m.idx.len() - 1];
+    let on_line = r.sent[first..=last]
+        .iter()
+        .filter(|x| x.line_dropped)
+        .count();
+    // 600 frames are made during the stall; the pty holds about a third of them
+    ensure!(
+        (150..=650).contains(&on_line),
+        "{on_line} frames lost on the line in a 1.5 s stall"
+    );
+    // it resumed: clean frames published after the stall's losses
+    let resumed = m
+        .idx
+        .iter()
+        .filter(|&&i| r.sent[first..i].iter().any(|x| x.line_dropped))
+        .count();
+    ensure!(resumed > 1000, "only {resumed} samples after the stall");
+    let got = check_counts_exact(&r, &m, 10_000 / rate)?;
+    eprintln!(
+        "stalled host: {} published, {} lost, {on_line} of them on the line, {resumed} \
+         published after it; driver: {} bytes skipped, {} bad checksums, {} bad headers",
+        r.samples.len(),
+        m.lost,
         got[0],
         got[1],
         got[2]
