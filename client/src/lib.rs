@@ -42,7 +42,9 @@ pub use wait::{Waitable, wait_any};
 use iceoryx2::prelude::Node;
 use mti_schemas::config::{ClientConfig, TransportConfig};
 use mti_schemas::names::validate_device;
-use mti_schemas::transport::{Ipc, TransportError, create_node, iceoryx_config};
+use mti_schemas::transport::{
+    DeviceInfoSubscriber, Ipc, TransportError, create_node, iceoryx_config,
+};
 use mti_schemas::{FilteredImuSample, RawImuSample};
 use thiserror::Error;
 
@@ -103,6 +105,12 @@ impl Client {
     /// Subscribes to `mti/<device>/filtered`.
     pub fn subscribe_filtered(&self) -> Result<Subscription<FilteredImuSample>, ClientError> {
         self.subscribe()
+    }
+
+    /// Subscribes to `mti/<device>/device`, the driver's device information (id, product
+    /// code, firmware, port, rate …), repeated by the driver once a second.
+    pub fn subscribe_device_info(&self) -> Result<DeviceInfoSubscriber, ClientError> {
+        Ok(DeviceInfoSubscriber::create(&self.node, &self.device)?)
     }
 
     /// Subscribes to the topic of sample type `T`. Works before the publisher exists: the

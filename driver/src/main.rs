@@ -12,13 +12,17 @@ use mti_driver::source::serial::{SerialSettings, SerialSource};
 use mti_driver::source::sim::SimSource;
 use mti_schemas::RawImuSample;
 use mti_schemas::config::{ConfigFile, TransportConfig};
+use mti_schemas::device_info::DeviceInfo;
 use mti_schemas::names::validate_device;
 use mti_schemas::recording::{ImuCovariance, ImuTruth, Recorder};
-use mti_schemas::transport::{Delivery, create_node, iceoryx_config};
+use mti_schemas::transport::{Delivery, DeviceInfoPublisher, create_node, iceoryx_config};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
+
+/// How often the driver repeats its device information on `mti/<device>/device`.
+const DEVICE_INFO_PERIOD: Duration = Duration::from_secs(1);
 
 /// Publishes raw Xsens MTi-10 samples (simulated, from a serial device, or replayed) on the
 /// iceoryx2 topic `mti/<device>/raw`.
@@ -382,6 +386,10 @@ fn run(cli: Cli) -> Result<()> {
     let mut publisher = RawPublisher::new(&node, &cli.device, delivery)
         .with_context(|| format!("publishing mti/{}/raw", cli.device))?;
     tracing::info!(session = format!("{:016x}", publisher.session()), device = %cli.device, "publishing");
+    let info = DeviceInfoPublisher::create(&node, &cli.device)
+        .with_context(|| format!("publishing mti/{}/device", cli.device))?;
+    publish_device_info(&info, publisher.session(), &driver, source.as_ref());
+    let mut last_info = Instant::now();
     let mut recorder = match &cli.record {
         Some(path) => Some(open_recorder(
             path,
@@ -412,6 +420,12 @@ fn run(cli: Cli) -> Result<()> {
             );
         }
         let published = publisher.publish(sample.raw)?;
+        // after the sample: a new session (or a reconnected device) is described at once, and
+        // once a second for subscribers that came since
+        if sample.new_session || last_info.elapsed() >= DEVICE_INFO_PERIOD {
+            publish_device_info(&info, publisher.session(), &driver, source.as_ref());
+            last_info = Instant::now();
+        }
         if let Some(rec) = recorder.as_mut() {
             record(rec, &published, sample.truth.as_ref())?;
         }
@@ -452,19 +466,45 @@ fn open_recorder(
         driver.noise.acc.noise_density,
         driver.rate,
     );
-    let mut meta = source_metadata;
-    meta.insert(
-        "source".to_owned(),
-        format!("{:?}", driver.source).to_lowercase(),
-    );
-    // the device's applied rate, when the source knows it, wins over the requested one
-    meta.entry("rate_hz".to_owned())
-        .or_insert_with(|| driver.rate.to_string());
+    let mut meta = device_metadata(driver, source_metadata);
     let config = toml::to_string(driver).context("writing the configuration as TOML")?;
     meta.insert("config".to_owned(), config.clone());
     let mut rec = Recorder::create(path, device, cov, &meta)?;
     rec.attach("config.toml", "application/toml", config.as_bytes())?;
     Ok(rec)
+}
+
+/// What the driver tells about its device, in recordings and on `mti/<device>/device`: the
+/// source's own metadata (device id, product code, firmware, port …), the source kind, and
+/// the rate (the device's applied rate when the source knows it, else the requested one).
+fn device_metadata(
+    driver: &DriverConfig,
+    source_metadata: std::collections::BTreeMap<String, String>,
+) -> std::collections::BTreeMap<String, String> {
+    let mut meta = source_metadata;
+    meta.insert(
+        "source".to_owned(),
+        format!("{:?}", driver.source).to_lowercase(),
+    );
+    meta.entry("rate_hz".to_owned())
+        .or_insert_with(|| driver.rate.to_string());
+    meta
+}
+
+/// Publishes the device information of `session` (a failure is logged, not fatal: the
+/// samples matter more than their description).
+fn publish_device_info(
+    info: &DeviceInfoPublisher,
+    session: u64,
+    driver: &DriverConfig,
+    source: &dyn Source,
+) {
+    let sent = DeviceInfo::new(session, &device_metadata(driver, source.metadata()))
+        .map_err(anyhow::Error::from)
+        .and_then(|d| info.publish(&d).map_err(anyhow::Error::from));
+    if let Err(e) = sent {
+        tracing::warn!(error = %e, "cannot publish the device information");
+    }
 }
 
 fn record(rec: &mut Recorder, s: &RawImuSample, truth: Option<&ImuTruth>) -> Result<()> {

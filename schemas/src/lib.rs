@@ -4,6 +4,7 @@
 
 pub mod algorithm;
 pub mod config;
+pub mod device_info;
 pub mod flags;
 pub mod logging;
 pub mod names;

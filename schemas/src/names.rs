@@ -61,6 +61,12 @@ pub fn service_name(device: &str, topic: Topic) -> String {
     format!("mti/{device}/{}", topic.as_str())
 }
 
+/// The iceoryx2 service name of a device's information (id, product code, firmware …;
+/// [`crate::device_info::DeviceInfo`]): `mti/<device>/device`.
+pub fn device_info_service_name(device: &str) -> String {
+    format!("mti/{device}/device")
+}
+
 /// The MCAP topic of a device's channel: `/mti/<device>/<channel>` (`raw`, `filtered`, `imu`,
 /// `truth`).
 pub fn mcap_topic(device: &str, channel: &str) -> String {

@@ -13,7 +13,8 @@
 //! nothing lost) is the publisher's choice, per port.
 
 use crate::config::TransportConfig;
-use crate::names::{Topic, service_name};
+use crate::device_info::DeviceInfo;
+use crate::names::{Topic, device_info_service_name, service_name};
 use iceoryx2::config::Config;
 use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
 use iceoryx2::prelude::*;
@@ -400,5 +401,105 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> TopicPublisher<T> {
         }
         self.notify()?;
         Ok(delivered)
+    }
+}
+
+/// Opens (or creates) a device's information service `mti/<device>/device`: safe overflow, a
+/// queue of one and a history of one, so a subscriber always holds the latest and one that
+/// comes late gets it when the publisher next sends (the driver sends once a second).
+fn open_device_info(
+    node: &Node<Ipc>,
+    device: &str,
+) -> Result<(String, publish_subscribe::PortFactory<Ipc, DeviceInfo, ()>), TransportError> {
+    let name = device_info_service_name(device);
+    let service_name: ServiceName = name
+        .as_str()
+        .try_into()
+        .map_err(|_| TransportError::ServiceName(name.clone()))?;
+    let service = node
+        .service_builder(&service_name)
+        .publish_subscribe::<DeviceInfo>()
+        .enable_safe_overflow(true)
+        .subscriber_max_buffer_size(1)
+        .subscriber_max_borrowed_samples(1)
+        .history_size(1)
+        .max_subscribers(MAX_SUBSCRIBERS)
+        .max_publishers(MAX_PUBLISHERS)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| TransportError::iceoryx("open publish-subscribe service", &name, e))?;
+    Ok((name, service))
+}
+
+/// The driver's end of `mti/<device>/device`.
+pub struct DeviceInfoPublisher {
+    publisher: iceoryx2::port::publisher::Publisher<Ipc, DeviceInfo, ()>,
+    name: String,
+    _service: publish_subscribe::PortFactory<Ipc, DeviceInfo, ()>,
+}
+
+impl DeviceInfoPublisher {
+    /// Creates the publisher of `device`'s information.
+    pub fn create(node: &Node<Ipc>, device: &str) -> Result<Self, TransportError> {
+        let (name, service) = open_device_info(node, device)?;
+        let publisher = service
+            .publisher_builder()
+            .max_loaned_samples(1)
+            .create()
+            .map_err(|e| TransportError::iceoryx("create publisher", &name, e))?;
+        Ok(Self {
+            publisher,
+            name,
+            _service: service,
+        })
+    }
+
+    /// Sends `info` (it replaces what every subscriber holds).
+    pub fn publish(&self, info: &DeviceInfo) -> Result<(), TransportError> {
+        let slot = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| TransportError::iceoryx("loan sample", &self.name, e))?;
+        slot.write_payload(*info)
+            .send()
+            .map(|_| ())
+            .map_err(|e| TransportError::iceoryx("send sample", &self.name, e))
+    }
+}
+
+/// A reader of `mti/<device>/device`.
+pub struct DeviceInfoSubscriber {
+    subscriber: iceoryx2::port::subscriber::Subscriber<Ipc, DeviceInfo, ()>,
+    name: String,
+    _service: publish_subscribe::PortFactory<Ipc, DeviceInfo, ()>,
+}
+
+impl DeviceInfoSubscriber {
+    /// Subscribes to `device`'s information (before or after the driver starts).
+    pub fn create(node: &Node<Ipc>, device: &str) -> Result<Self, TransportError> {
+        let (name, service) = open_device_info(node, device)?;
+        let subscriber = service
+            .subscriber_builder()
+            .buffer_size(1)
+            .create()
+            .map_err(|e| TransportError::iceoryx("create subscriber", &name, e))?;
+        Ok(Self {
+            subscriber,
+            name,
+            _service: service,
+        })
+    }
+
+    /// The newest information received since the last call, if any.
+    pub fn latest(&self) -> Result<Option<DeviceInfo>, TransportError> {
+        let mut last = None;
+        while let Some(sample) = self
+            .subscriber
+            .receive()
+            .map_err(|e| TransportError::iceoryx("receive", &self.name, e))?
+        {
+            last = Some(*sample.payload());
+        }
+        Ok(last)
     }
 }

@@ -42,8 +42,9 @@ def main() -> int:
                 if channel.id not in decoders:
                     decoders[channel.id] = factory.decoder_for(channel.message_encoding, schema)
                 imu[message.sequence] = decoders[channel.id](message.data)
+        # records of the same name merge in file order (a recorder adds the device's later)
         for m in reader.iter_metadata():
-            metadata[m.name] = dict(m.metadata)
+            metadata.setdefault(m.name, {}).update(dict(m.metadata))
         for a in reader.iter_attachments():
             attachments.append({"name": a.name, "media_type": a.media_type, "size": len(a.data)})
         # the summary's statistics agree with what was read

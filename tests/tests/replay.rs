@@ -299,6 +299,27 @@ fn mti_record_holds_every_sample_published_in_its_window() -> Result<()> {
         String::from_utf8_lossy(&py.stdout),
         String::from_utf8_lossy(&py.stderr)
     );
+    // the device as the driver described it on mti/imu0/device, beside the recorder's own
+    // keys, read by this project's reader and by the PyPI one
+    let ours = mti_schemas::recording::stream_raw(&out, None)?
+        .metadata()
+        .clone();
+    let v: serde_json::Value = serde_json::from_slice(&py.stdout)?;
+    let theirs = &v["metadata"]["mti-shm"];
+    for (key, want) in [
+        ("device_id", "simulated"),
+        ("product_code", "MTi-10 (simulated)"),
+        ("source", "sim"),
+        ("rate_hz", "400"),
+        ("recorded_by", "mti record"),
+    ] {
+        assert_eq!(
+            ours.get(key).map(String::as_str),
+            Some(want),
+            "{key}: {ours:?}"
+        );
+        assert_eq!(theirs[key], want, "{key}: {theirs}");
+    }
     Ok(())
 }
 

@@ -38,6 +38,7 @@ pub fn run(common: &Common, args: RecordArgs) -> Result<()> {
     let client = common.client()?;
     let want_raw = args.topics.contains(&Topic::Raw);
     let want_filtered = args.topics.contains(&Topic::Filtered);
+    let device_info = client.subscribe_device_info()?;
     let mut raw = client.subscribe_raw()?;
     let mut filtered = client.subscribe_filtered()?;
     // a recording keeps the stream as published, non-finite values included
@@ -58,8 +59,12 @@ pub fn run(common: &Common, args: RecordArgs) -> Result<()> {
     let until = args
         .duration
         .map(|s| Instant::now() + Duration::from_secs_f64(s.max(0.0)));
+    let mut described: Option<BTreeMap<String, String>> = None;
     while !stop.load(Ordering::Relaxed) && until.is_none_or(|u| Instant::now() < u) {
         mti_client::wait_any(&[&raw, &filtered], Duration::from_millis(50))?;
+        if let Some(info) = device_info.latest()? {
+            note_device(&mut rec, &mut described, &info, &args.output)?;
+        }
         for s in raw.drain() {
             let s = s?;
             if want_raw {
@@ -77,6 +82,13 @@ pub fn run(common: &Common, args: RecordArgs) -> Result<()> {
         bar.tick();
     }
     bar.finish_and_clear();
+    if described.is_none() {
+        tracing::warn!(
+            "{}: no device information arrived from the driver (mti/{}/device): the recording names no device id",
+            args.output.display(),
+            common.device
+        );
+    }
     let counts = rec
         .finish()
         .with_context(|| format!("finishing {}", args.output.display()))?;
@@ -98,5 +110,35 @@ pub fn run(common: &Common, args: RecordArgs) -> Result<()> {
             "samples were missed while recording"
         );
     }
+    Ok(())
+}
+
+/// Writes the driver's device information into the recording's metadata when it is new or
+/// has changed (another device after a reconnect), and logs it. Information that does not
+/// decode is logged and skipped: it came from another process.
+fn note_device(
+    rec: &mut Recorder,
+    described: &mut Option<BTreeMap<String, String>>,
+    info: &mti_schemas::device_info::DeviceInfo,
+    output: &std::path::Path,
+) -> Result<()> {
+    let meta = match info.metadata() {
+        Ok(m) => m,
+        Err(e) => {
+            tracing::warn!(error = %e, "device information skipped");
+            return Ok(());
+        }
+    };
+    if described.as_ref() == Some(&meta) {
+        return Ok(());
+    }
+    tracing::info!(
+        device_id = meta.get("device_id").map_or("?", String::as_str),
+        product_code = meta.get("product_code").map_or("?", String::as_str),
+        "recording the device information"
+    );
+    rec.add_metadata(&meta)
+        .with_context(|| format!("writing the device information to {}", output.display()))?;
+    *described = Some(meta);
     Ok(())
 }

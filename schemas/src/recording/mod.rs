@@ -362,6 +362,24 @@ impl Recorder {
         let _ = serde_json::to_writer(&mut self.json, value);
     }
 
+    /// Adds `metadata` to the recording's `mti-shm` metadata (a further record; readers merge
+    /// them in file order, so a key given again replaces the earlier value), e.g. the device
+    /// information a recorder learns after it started.
+    pub fn add_metadata(
+        &mut self,
+        metadata: &BTreeMap<String, String>,
+    ) -> Result<(), RecordingError> {
+        self.writer
+            .write_metadata(&mcap::records::Metadata {
+                name: METADATA_NAME.to_owned(),
+                metadata: metadata.clone(),
+            })
+            .map_err(|source| RecordingError::Mcap {
+                path: self.path.clone(),
+                source,
+            })
+    }
+
     /// Attaches a file to the recording (e.g. the configuration as `config.toml`,
     /// `application/toml`), stamped now; Foxglove and `mcap` list attachments.
     pub fn attach(
