@@ -172,6 +172,8 @@ pub struct Run {
     pub driver_log: String,
     /// The emulator's stdout and stderr.
     pub emulator_log: String,
+    /// The last device information the driver published on `mti/imu0/device`, as a map.
+    pub device_info: Option<std::collections::BTreeMap<String, String>>,
 }
 
 /// In a fresh [`Instance`]: starts the emulator (`--log-sent`, `--seed`, then
@@ -186,6 +188,8 @@ pub fn run(setup: &Setup) -> Result<Run> {
     let (mut emulator, link) = spawn_emulator(&inst, &args)?;
     let client = inst.client()?;
     let mut sub = client.subscribe_raw()?;
+    let device = client.subscribe_device_info()?;
+    let mut device_info = None;
     if setup.every_published {
         // Record what was published, even a sample with a non-finite value.
         sub.set_reject_invalid(false);
@@ -198,6 +202,9 @@ pub fn run(setup: &Setup) -> Result<Run> {
     while Instant::now() < end {
         if let Some(s) = sub.recv_timeout(Duration::from_millis(100))? {
             samples.push(*s);
+        }
+        if let Some(info) = device.latest()? {
+            device_info = Some(info.metadata()?);
         }
         if let Some((at, len)) = stall
             && t0.elapsed().as_secs_f64() >= at
@@ -220,6 +227,7 @@ pub fn run(setup: &Setup) -> Result<Run> {
         sent: read_sent(&sent)?,
         driver_log: drv.log_text(),
         emulator_log: emulator.log_text(),
+        device_info,
     })
 }
 

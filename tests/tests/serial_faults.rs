@@ -399,6 +399,24 @@ fn floods_of_garbage_and_false_preambles_lose_nothing() -> Result<()> {
         rate,
         12.0,
     )?;
+    // the device as the driver learnt it in the handshake, on mti/imu0/device
+    let info = r
+        .device_info
+        .as_ref()
+        .context("no device information published")?;
+    for (key, want) in [
+        ("device_id", "01600A3F"),
+        ("product_code", "MTi-10-2A5G4"),
+        ("firmware", "1.8.2"),
+        ("source", "serial"),
+        ("baud", "921600"),
+        ("rate_hz", "200"),
+    ] {
+        ensure!(
+            info.get(key).map(String::as_str) == Some(want),
+            "device information {key}: {info:?}"
+        );
+    }
     let m = check_matrix(&r)?;
     ensure!(m.lost == 0, "{} frames lost to garbage", m.lost);
     ensure!(
