@@ -70,8 +70,8 @@ def check(name, y, fs, taus, workdir):
     rel = np.abs(r_dev - at_dev) / at_dev
     worst = int(np.argmax(rel))
     print(f"{name}: {len(at_taus)} taus, max |rel diff| adev {rel[worst]:.3e} "
-          f"(tau {at_taus[worst]:g} s); rust {extra['time_s'] * 1e3:.2f} ms, "
-          f"allantools {t_py * 1e3:.2f} ms")
+          f"(tau {at_taus[worst]:g} s); rust {extra['time_s'] * 1e3:.2f} ms (the whole analysis, "
+          f"as built here: not a benchmark, see BENCHMARKS.md), allantools oadev {t_py * 1e3:.2f} ms")
     if rel[worst] > TOL_ADEV:
         for t, a, b, r in zip(at_taus, r_dev, at_dev, rel):
             flag = "  <--" if r > TOL_ADEV else ""
