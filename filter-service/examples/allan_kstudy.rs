@@ -12,7 +12,7 @@
 //! Gauss–Markov bias (18 °/h, 40 µg) and prints how the model's Gauss–Markov term and the
 //! curve's reading recover it; `NO_GM=1` leaves the Gauss–Markov term out of the study's model
 //! fit; `TAU_HI` its longest τ, s; `ML=1` also runs the exact maximum likelihood of K on the
-//! samples ([`ml_k`], the reference) and prints the Cramér–Rao bound; `TIME_FIT=1` times the
+//! samples ([`ml_k`], the reference) and prints the Cramér–Rao bound; `PRINT_T=1` (with `SIM_GM=1`) lists every model's T; `TIME_FIT=1` times the
 //! model fit; `DUMP=path` appends each record's curve, the analysis' K and the ML K as JSON
 //! lines.
 //!
@@ -299,6 +299,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             mae(&mut v.iter().map(|x| x.1)),
             median(v.iter().map(|x| x.2).collect()),
         );
+        if std::env::var("PRINT_T").is_ok() {
+            let all: Vec<String> = with.iter().map(|x| format!("{:.2}", x.1)).collect();
+            println!("{name}: model T values: {}", all.join(" "));
+        }
         let mut ts: Vec<f64> = with.iter().map(|x| x.1).collect();
         ts.sort_by(f64::total_cmp);
         if !ts.is_empty() {

@@ -18,7 +18,7 @@ pub struct TriadFigures {
     pub noise_density: Option<f64>,
     /// Bias instability B, u: the mean over the axes (see [`triad_params_from`]).
     pub bias_instability: Option<f64>,
-    /// Gauss–Markov correlation time τ_c, s: the mean over the axes of the variance model's
+    /// Gauss–Markov correlation time τ_c, s: the geometric mean over the axes of the variance model's
     /// T, or τ_B/1.89 (see [`triad_params_from`]).
     pub bias_corr_time_s: Option<f64>,
     /// Rate random walk K, u/√s: the mean over the axes.
@@ -48,12 +48,26 @@ fn mean(vals: impl Iterator<Item = Option<f64>>) -> Option<f64> {
     (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
 }
 
+/// The geometric mean of the positive finite values, if any: the mean of a scale such as a
+/// correlation time, whose estimates scatter evenly in ln (one axis at 2× is as wrong as one
+/// at ½×).
+fn geometric_mean(vals: impl Iterator<Item = f64>) -> Option<f64> {
+    let logs: Vec<f64> = vals
+        .filter(|x| x.is_finite() && *x > 0.0)
+        .map(f64::ln)
+        .collect();
+    (!logs.is_empty()).then(|| (logs.iter().sum::<f64>() / logs.len() as f64).exp())
+}
+
 /// The triad's figures from the analyses of its axes (x, y, z, or any number of axes): each
 /// the mean of the axes that yielded it. The bias figures are those of the filter's
 /// Gauss–Markov bias: where the axes' variance models have a Gauss–Markov term (see
 /// [`super::terms::fit_variance_model_terms`]), the mean over those axes of its level
-/// (B = σ_GM·0.6184/0.664, which the filter's default `q_b` inverts to σ_GM) and correlation
-/// time T; on generated 3-hour records with the simulator's 60 s bias these are closer to the
+/// (B = σ_GM·0.6184/0.664, which the filter's default `q_b` inverts to σ_GM) and the geometric
+/// mean of its correlation time T (over 200 generated 3-hour records grouped in threes, mean
+/// |ln(T/T_true)| 20.1 % for the gyroscope's levels and 13.1 % for the accelerometer's,
+/// against 22.2 % and 13.7 % for the arithmetic mean and 34.5 % and 23.8 % for one axis;
+/// `examples/allan_kstudy.rs` with `SIM_GM=1 PRINT_T=1`); on generated 3-hour records with the simulator's 60 s bias these are closer to the
 /// truth than the curve's reading (B mean |error| 9–11 % against 11–16 %, T median 58–61 s
 /// against τ_B/1.89 53–265 s; `examples/allan_kstudy.rs` with `SIM_GM=1`). Where no axis has
 /// one, B and τ_B/1.89 as read from the curves.
@@ -74,7 +88,7 @@ pub fn triad_params_from(axes: &[AxisAllan]) -> TriadFigures {
                 gm.iter()
                     .map(|&(var, _)| Some(var.sqrt() * GM_ALLAN_PEAK / FLICKER_FACTOR)),
             ),
-            mean(gm.iter().map(|&(_, t)| Some(t))),
+            geometric_mean(gm.iter().map(|&(_, t)| t)),
         )
     };
     TriadFigures {
