@@ -388,7 +388,14 @@ fn run(cli: Cli) -> Result<()> {
     tracing::info!(session = format!("{:016x}", publisher.session()), device = %cli.device, "publishing");
     let info = DeviceInfoPublisher::create(&node, &cli.device)
         .with_context(|| format!("publishing mti/{}/device", cli.device))?;
-    publish_device_info(&info, publisher.session(), &driver, source.as_ref());
+    let mut info_warned = false;
+    publish_device_info(
+        &info,
+        publisher.session(),
+        &driver,
+        source.as_ref(),
+        &mut info_warned,
+    );
     let mut last_info = Instant::now();
     let mut recorder = match &cli.record {
         Some(path) => Some(open_recorder(
@@ -423,7 +430,13 @@ fn run(cli: Cli) -> Result<()> {
         // after the sample: a new session (or a reconnected device) is described at once, and
         // once a second for subscribers that came since
         if sample.new_session || last_info.elapsed() >= DEVICE_INFO_PERIOD {
-            publish_device_info(&info, publisher.session(), &driver, source.as_ref());
+            publish_device_info(
+                &info,
+                publisher.session(),
+                &driver,
+                source.as_ref(),
+                &mut info_warned,
+            );
             last_info = Instant::now();
         }
         if let Some(rec) = recorder.as_mut() {
@@ -491,19 +504,26 @@ fn device_metadata(
     meta
 }
 
-/// Publishes the device information of `session` (a failure is logged, not fatal: the
-/// samples matter more than their description).
+/// Publishes the device information of `session`: [`device_metadata`] without a replayed
+/// recording's `config` (a configuration, not the device). A failure is logged once, not
+/// fatal: the samples matter more than their description.
 fn publish_device_info(
     info: &DeviceInfoPublisher,
     session: u64,
     driver: &DriverConfig,
     source: &dyn Source,
+    warned: &mut bool,
 ) {
-    let sent = DeviceInfo::new(session, &device_metadata(driver, source.metadata()))
+    let mut meta = device_metadata(driver, source.metadata());
+    meta.remove("config");
+    let sent = DeviceInfo::new(session, &meta)
         .map_err(anyhow::Error::from)
         .and_then(|d| info.publish(&d).map_err(anyhow::Error::from));
-    if let Err(e) = sent {
-        tracing::warn!(error = %e, "cannot publish the device information");
+    if let Err(e) = sent
+        && !*warned
+    {
+        tracing::warn!(error = %e, "cannot publish the device information (not repeated)");
+        *warned = true;
     }
 }
 

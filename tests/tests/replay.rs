@@ -58,6 +58,8 @@ fn a_replay_at_full_speed_delivers_every_sample_equal_to_offline() -> Result<()>
 
     let client = inst.client()?;
     let mut sub = client.subscribe_filtered()?;
+    let device = client.subscribe_device_info()?;
+    let mut info = None;
     let _filter = inst.spawn("mti-filter", &["--lossless"])?;
     std::thread::sleep(Duration::from_millis(300)); // the filter subscribes to raw
     let rec_s = rec.display().to_string();
@@ -77,9 +79,23 @@ fn a_replay_at_full_speed_delivers_every_sample_equal_to_offline() -> Result<()>
         if let Some(s) = sub.recv_timeout(Duration::from_millis(500))? {
             got.push(*s);
         }
+        if let Some(i) = device.latest()? {
+            info = Some(i.metadata()?);
+        }
     }
     assert_eq!(driver.wait_exit(Duration::from_secs(10))?, Some(0));
     assert_eq!(sub.stats().missed, 0);
+    // the replay describes the recorded device and where it comes from, without the
+    // recording's configuration
+    let info = info.context("no device information published")?;
+    assert_eq!(info.get("device_id").map(String::as_str), Some("simulated"));
+    assert_eq!(info.get("source").map(String::as_str), Some("replay"));
+    assert!(
+        info.get("replayed_from")
+            .is_some_and(|f| f.ends_with("sim.mcap")),
+        "{info:?}"
+    );
+    assert!(!info.contains_key("config"), "{info:?}");
     for (k, (g, e)) in got.iter().zip(&expected).enumerate() {
         assert_eq!(g.seq, k as u64);
         assert_eq!((g.gyr, g.acc), (e.gyr, e.acc), "sample {k}");
