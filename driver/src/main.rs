@@ -386,17 +386,11 @@ fn run(cli: Cli) -> Result<()> {
     let mut publisher = RawPublisher::new(&node, &cli.device, delivery)
         .with_context(|| format!("publishing mti/{}/raw", cli.device))?;
     tracing::info!(session = format!("{:016x}", publisher.session()), device = %cli.device, "publishing");
-    let info = DeviceInfoPublisher::create(&node, &cli.device)
-        .with_context(|| format!("publishing mti/{}/device", cli.device))?;
-    let mut info_warned = false;
-    publish_device_info(
-        &info,
-        publisher.session(),
-        &driver,
-        source.as_ref(),
-        &mut info_warned,
+    let mut announcer = DeviceAnnouncer::new(
+        DeviceInfoPublisher::create(&node, &cli.device)
+            .with_context(|| format!("publishing mti/{}/device", cli.device))?,
     );
-    let mut last_info = Instant::now();
+    announcer.announce(true, publisher.session(), &driver, source.as_ref());
     let mut recorder = match &cli.record {
         Some(path) => Some(open_recorder(
             path,
@@ -427,18 +421,13 @@ fn run(cli: Cli) -> Result<()> {
             );
         }
         let published = publisher.publish(sample.raw)?;
-        // after the sample: a new session (or a reconnected device) is described at once, and
-        // once a second for subscribers that came since
-        if sample.new_session || last_info.elapsed() >= DEVICE_INFO_PERIOD {
-            publish_device_info(
-                &info,
-                publisher.session(),
-                &driver,
-                source.as_ref(),
-                &mut info_warned,
-            );
-            last_info = Instant::now();
-        }
+        // after the sample: a new session is described at once
+        announcer.announce(
+            sample.new_session,
+            publisher.session(),
+            &driver,
+            source.as_ref(),
+        );
         if let Some(rec) = recorder.as_mut() {
             record(rec, &published, sample.truth.as_ref())?;
         }
@@ -504,26 +493,45 @@ fn device_metadata(
     meta
 }
 
-/// Publishes the device information of `session`: [`device_metadata`] without a replayed
-/// recording's `config` (a configuration, not the device). A failure is logged once, not
-/// fatal: the samples matter more than their description.
-fn publish_device_info(
-    info: &DeviceInfoPublisher,
-    session: u64,
-    driver: &DriverConfig,
-    source: &dyn Source,
-    warned: &mut bool,
-) {
-    let mut meta = device_metadata(driver, source.metadata());
-    meta.remove("config");
-    let sent = DeviceInfo::new(session, &meta)
-        .map_err(anyhow::Error::from)
-        .and_then(|d| info.publish(&d).map_err(anyhow::Error::from));
-    if let Err(e) = sent
-        && !*warned
-    {
-        tracing::warn!(error = %e, "cannot publish the device information (not repeated)");
-        *warned = true;
+/// Announces the device on `mti/<device>/device`: at start, at each new session, and once
+/// every [`DEVICE_INFO_PERIOD`] for subscribers that came since.
+struct DeviceAnnouncer {
+    publisher: DeviceInfoPublisher,
+    /// When it was last sent; `None` before the first time.
+    last: Option<Instant>,
+    /// A failure was logged (it is not repeated).
+    warned: bool,
+}
+
+impl DeviceAnnouncer {
+    fn new(publisher: DeviceInfoPublisher) -> Self {
+        Self {
+            publisher,
+            last: None,
+            warned: false,
+        }
+    }
+
+    /// Sends the device information of `session` if `now` (a new session) or if it is due:
+    /// [`device_metadata`] without a replayed recording's `config` (a configuration, not the
+    /// device). A failure is logged once, not fatal: the samples matter more than their
+    /// description.
+    fn announce(&mut self, now: bool, session: u64, driver: &DriverConfig, source: &dyn Source) {
+        if !now && self.last.is_some_and(|t| t.elapsed() < DEVICE_INFO_PERIOD) {
+            return;
+        }
+        self.last = Some(Instant::now());
+        let mut meta = device_metadata(driver, source.metadata());
+        meta.remove("config");
+        let sent = DeviceInfo::new(session, &meta)
+            .map_err(anyhow::Error::from)
+            .and_then(|d| self.publisher.publish(&d).map_err(anyhow::Error::from));
+        if let Err(e) = sent
+            && !self.warned
+        {
+            tracing::warn!(error = %e, "cannot publish the device information (not repeated)");
+            self.warned = true;
+        }
     }
 }
 
