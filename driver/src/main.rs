@@ -311,6 +311,11 @@ fn emulate(cli: &Cli, a: &EmulateArgs) -> Result<()> {
         overflow_bytes = stats.overflow_bytes,
         mismatched_bytes = stats.mismatched_bytes,
         unread_at_unplug = stats.unread_at_unplug,
+        waits = stats.lateness.waits,
+        late_waits = stats.lateness.late,
+        late_p50_us = stats.lateness.p50_ns / 1_000,
+        late_p99_us = stats.lateness.p99_ns / 1_000,
+        late_max_us = stats.lateness.max_ns / 1_000,
         "emulator stopped"
     );
     Ok(())

@@ -1,8 +1,8 @@
 //! The serial path end to end: `mti-driver emulate` on a pseudo-terminal, `mti-driver
 //! --source serial` on its slave, a client on `mti/imu0/raw`. The no-loss-and-stamps tests
-//! run the issue's acceptance: the estimator's settle time (two beat periods of the
-//! converter's timer against the sample clock plus 10 s, at least 60 s: 60–83 s), then 60 s
-//! measured, so 125–148 s each with the start. `SERIAL_SOAK_S=600` measures longer; a value under 60 is a
+//! run the issue's acceptance: the estimator's settle time (three beat periods of the
+//! converter's timer against the sample clock plus 10 s, at least 60 s: 60–118 s), then 60 s
+//! measured, so 125–183 s each with the start. `SERIAL_SOAK_S=600` measures longer; a value under 60 is a
 //! quick check, not the acceptance. `SERIAL_TRACE_DIR=DIR` writes each timing test's samples
 //! there (to replay the estimator offline). The other tests run 5–11 s.
 
@@ -166,16 +166,21 @@ fn no_loss_and_stamps(rate: u32, burst_ms: u32, settle_s: f64, limit_ns: f64) ->
             Some(x.recv_ns as f64 - t.t_ns as f64)
         })
         .collect();
+    let late = |key| serial::count_in(&r.emulator_log, "emulator stopped", key);
     eprintln!(
         "{rate} Hz, {burst_ms} ms bursts: {} samples, {} measured over {measured_s:.0} s after {settle_s:.0} s: \
-         |stamp − truth| p50 {:.1} µs p99 {:.1} µs max {:.1} µs; arrival delay p50 {:.0} µs max {:.0} µs",
+         |stamp − truth| p50 {:.1} µs p99 {:.1} µs max {:.1} µs; arrival delay p50 {:.0} µs max {:.0} µs; \
+         emulator's waits late p50 {} µs p99 {} µs max {} µs",
         s.len(),
         measured,
         p50 / 1e3,
         p99 / 1e3,
         max / 1e3,
         percentile(delay.clone(), 0.5) / 1e3,
-        percentile(delay, 1.0) / 1e3
+        percentile(delay, 1.0) / 1e3,
+        late("late_p50_us")?,
+        late("late_p99_us")?,
+        late("late_max_us")?
     );
     assert!(p99 < limit_ns, "p99 stamp error {p99} ns at {rate} Hz");
     Ok(())
@@ -201,18 +206,19 @@ fn beat_s(rate: u32) -> f64 {
 }
 
 /// When the stamp estimator has settled with 16 ms bursts at `rate`, s after the first
-/// sample: its line rests on the sawtooth's bottoms (`driver/src/source/clock.rs`), right once
-/// they span 25 s: two bottoms at 100 Hz (at most two beat periods), three or four at 400 and
-/// 1000 Hz; so two beat periods plus 10 s, at least 60 s. 83 s at 100 Hz, 60 s at 400 and
-/// 1000 Hz.
+/// sample: its line rests on the sawtooth's bottoms (`driver/src/source/clock.rs`), firm once
+/// three of them span 25 s, so that one spoiled bottom does not tilt it: at most three beat
+/// periods at 100 Hz, less at 400 and 1000 Hz; so three beat periods plus 10 s, at least 60 s.
+/// 118 s at 100 Hz, 60 s at 400 Hz, 64 s at 1000 Hz.
 fn burst_settle_s(rate: u32) -> f64 {
-    (2.0 * beat_s(rate) + 10.0).max(60.0)
+    (3.0 * beat_s(rate) + 10.0).max(60.0)
 }
 
 /// The issue's bound, asserted on every run: p99 of `|stamp − true sample instant|` under
 /// 100 µs. What remains after settling is the smallest pty + scheduler latency the bottoms
 /// see, a bias no estimator can see from the host: 40–60 µs p99 replayed from runs on a
-/// machine loaded to a load average of 7 (`SERIAL_TRACE_DIR`).
+/// machine loaded to a load average of 7 (`SERIAL_TRACE_DIR`), before the emulator spun to its
+/// due instants (`driver/src/emulator/waker.rs`), which took its own wake-up latency out.
 const STAMP_P99_NS: f64 = 100_000.0;
 
 #[test]

@@ -11,6 +11,11 @@
 //! driver nor delivers bytes, as a real line would give only garbage. So probing and
 //! SetBaudrate + Reset behave as with a device.
 //!
+//! Timing: the emulator sleeps until shortly before each due instant (a sample, a converter
+//! tick, a byte leaving the UART) and spins the rest ([`waker`]), so its own wake-up latency
+//! does not reach the host as transport delay; the final log line says how late its waits
+//! still ended (`late_waits`, `late_p50_us`, `late_p99_us`, `late_max_us`).
+//!
 //! Unplug (`--unplug-after S --unplug-for S`, again every `--unplug-every S` if given): the
 //! cable is pulled: what is still in the UART or converter is lost and nothing more is
 //! written; what already reached the host's tty is left for the host to read (up to
@@ -51,6 +56,7 @@ pub mod faults;
 pub mod link;
 pub mod mti10;
 pub mod pty;
+pub mod waker;
 
 use crate::sim::{NoiseConfig, Profile, SimConfig, Simulator};
 use crate::xbus::{DataType, FrameDecoder, Message, MtData2, OutputSetting, PacketValue};
@@ -179,6 +185,8 @@ pub struct EmulatorStats {
     pub mismatched_bytes: u64,
     /// Bytes the host had not read when the pty was closed at an unplug.
     pub unread_at_unplug: u64,
+    /// How late the emulator's waits for its due instants ended ([`waker`]).
+    pub lateness: waker::Lateness,
 }
 
 /// Gap between the two parts of a split write, ns.
@@ -734,25 +742,6 @@ fn chance(rng: &mut ChaCha8Rng, p: f64) -> bool {
     p > 0.0 && rng.random::<f64>() < p
 }
 
-fn wait(fd: Option<libc::c_int>, until_ns: u64) {
-    let now = monotonic_ns();
-    let dt = until_ns.saturating_sub(now).min(50_000_000);
-    let ts = libc::timespec {
-        tv_sec: (dt / 1_000_000_000) as libc::time_t,
-        tv_nsec: (dt % 1_000_000_000) as libc::c_long,
-    };
-    let mut pfd = libc::pollfd {
-        fd: fd.unwrap_or(-1),
-        events: libc::POLLIN,
-        revents: 0,
-    };
-    // SAFETY: ppoll reads one valid pollfd (a negative fd is ignored) and the timespec; the
-    // signal mask pointer may be null.
-    unsafe {
-        libc::ppoll(&mut pfd, 1, &ts, std::ptr::null());
-    }
-}
-
 /// Runs the emulator until `stop` is raised.
 pub fn run(cfg: EmulatorConfig, stop: &AtomicBool) -> Result<EmulatorStats, EmulatorError> {
     // Deliver on time: the default 50 µs timer slack would add to every arrival delay.
@@ -818,6 +807,7 @@ pub fn run(cfg: EmulatorConfig, stop: &AtomicBool) -> Result<EmulatorStats, Emul
     let start = now;
     let mut unplug_at = e.cfg.unplug_after.map(|s| start + (s * 1e9) as u64);
     let mut last_flush = now;
+    let mut waker = waker::Waker::new();
     while !stop.load(Ordering::Relaxed) {
         let now = monotonic_ns();
         if let Some(t) = unplug_at
@@ -865,8 +855,9 @@ pub fn run(cfg: EmulatorConfig, stop: &AtomicBool) -> Result<EmulatorStats, Emul
         .flatten()
         .min()
         .unwrap_or(now + 50_000_000);
-        wait(e.conn.as_ref().map(|c| c.pty.master_fd()), next);
+        waker.wait(e.conn.as_ref().map(|c| c.pty.master_fd()), next);
     }
+    e.stats.lateness = waker.lateness();
     let upto = e.read_upto();
     e.settle_pending(upto, false)?;
     if let (Some(l), Some(path)) = (e.log.as_mut(), e.cfg.log_sent.clone()) {

@@ -42,10 +42,12 @@
 //! 0.3 ms; a quarter of the jumps not the sawtooth's; bottoms that do not lie on one line; or
 //! minima that do not fill the sawtooth's height.
 //!
-//! Settling: with a converter, once the bottoms span `MIN_SPAN_NS` (two bottoms at 100 Hz,
-//! three or four at 400 and 1000 Hz): two beat periods plus 10 s after the start, at least
-//! 60 s (83 s at 100 Hz, 60 s at 400 and 1000 Hz with a 16 ms timer and 55 ppm); each further
-//! bottom makes it firmer. Drift changes (a warm-up of 2 ppm over 100 s) are followed within
+//! Settling: with a converter, the line is right once the bottoms span `MIN_SPAN_NS` (two
+//! bottoms at 100 Hz, three or four at 400 and 1000 Hz): two beat periods plus 10 s after the
+//! start, at least 60 s (83 s at 100 Hz, 60 s at 400 and 1000 Hz with a 16 ms timer and
+//! 55 ppm). It is firm once three bottoms span that (three beat periods plus 10 s, at least
+//! 60 s: 118 s at 100 Hz): the median of three slopes is not tilted by one bottom that a late
+//! host spoiled, while two bottoms are; each further bottom makes it firmer. Drift changes (a warm-up of 2 ppm over 100 s) are followed within
 //! the bottoms' span (unit test). A beat period longer than a third of `HULL_MEMORY` while
 //! fewer than two bottoms are in memory leaves the error up to `gcd`.
 

@@ -1,0 +1,206 @@
+//! Waiting for the emulator's next due instant on time. A device's UART and a converter's
+//! latency timer have no scheduling latency; a process woken by a kernel timer does (5–100 µs
+//! on a virtual machine, more when its CPU has gone idle), and every microsecond of it would
+//! reach the host as transport delay that no stamp estimator can see. So the wait sleeps until
+//! a margin before the instant and spins the rest; the margin follows how late the sleeps
+//! have been woken (it grows at once to a late wake-up and shrinks slowly, within
+//! [`MIN_MARGIN_NS`]..=[`MAX_MARGIN_NS`]), so the spinning costs that margin per wake-up and
+//! no more. What is left late (a sleep woken after the instant itself) is counted.
+
+use mti_schemas::time::monotonic_ns;
+
+/// The least margin, ns.
+pub const MIN_MARGIN_NS: u64 = 10_000;
+/// The most margin, ns: bounds the CPU one wake-up can spin away.
+pub const MAX_MARGIN_NS: u64 = 200_000;
+/// Spare margin above the recent sleep overshoot, ns.
+const SPARE_NS: u64 = 5_000;
+/// How slowly the margin shrinks: by 1/`SHRINK` of its excess per wake-up.
+const SHRINK: u64 = 32;
+/// Histogram buckets of lateness, 1 µs each; the last one holds everything later.
+const BUCKETS: usize = 2001;
+
+/// Lateness of the waits that reached their instant, ns.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Lateness {
+    /// Waits that ended at their instant (not woken early by input).
+    pub waits: u64,
+    /// Of those, how many returned after the instant plus 1 µs.
+    pub late: u64,
+    /// Median lateness, ns (1 µs resolution).
+    pub p50_ns: u64,
+    /// 99th percentile lateness, ns (1 µs resolution; beyond 2 ms, the largest).
+    pub p99_ns: u64,
+    /// Largest lateness, ns.
+    pub max_ns: u64,
+}
+
+/// Sleeps, then spins, until an instant (see the module doc).
+#[derive(Debug, Clone)]
+pub struct Waker {
+    /// How far before the instant the sleep ends, ns.
+    margin_ns: u64,
+    /// Waits by lateness in µs.
+    histogram: Box<[u64; BUCKETS]>,
+    waits: u64,
+    late: u64,
+    max_ns: u64,
+}
+
+impl Default for Waker {
+    fn default() -> Self {
+        Self {
+            margin_ns: MAX_MARGIN_NS / 2,
+            histogram: Box::new([0; BUCKETS]),
+            waits: 0,
+            late: 0,
+            max_ns: 0,
+        }
+    }
+}
+
+impl Waker {
+    /// A waker with no history.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The current margin, ns.
+    pub fn margin_ns(&self) -> u64 {
+        self.margin_ns
+    }
+
+    /// Waits until `until_ns` (`CLOCK_MONOTONIC`), or until `fd` is readable if that comes
+    /// first, but at most 50 ms.
+    pub fn wait(&mut self, fd: Option<libc::c_int>, until_ns: u64) {
+        let now = monotonic_ns();
+        let until_ns = until_ns.min(now + 50_000_000);
+        let wake = until_ns.saturating_sub(self.margin_ns);
+        if wake > now {
+            if poll(fd, wake - now) {
+                return;
+            }
+            let overshoot = monotonic_ns().saturating_sub(wake);
+            self.adapt(overshoot);
+        }
+        let mut t = monotonic_ns();
+        while t < until_ns {
+            std::hint::spin_loop();
+            t = monotonic_ns();
+        }
+        self.count(t - until_ns);
+    }
+
+    /// The margin follows a sleep that ended `overshoot_ns` after it was due.
+    fn adapt(&mut self, overshoot_ns: u64) {
+        let want = overshoot_ns.saturating_add(SPARE_NS);
+        self.margin_ns = if want > self.margin_ns {
+            want
+        } else {
+            self.margin_ns - (self.margin_ns - want) / SHRINK
+        }
+        .clamp(MIN_MARGIN_NS, MAX_MARGIN_NS);
+    }
+
+    fn count(&mut self, late_ns: u64) {
+        self.waits += 1;
+        if late_ns > 1_000 {
+            self.late += 1;
+        }
+        self.max_ns = self.max_ns.max(late_ns);
+        let bucket = ((late_ns / 1_000) as usize).min(BUCKETS - 1);
+        if let Some(b) = self.histogram.get_mut(bucket) {
+            *b += 1;
+        }
+    }
+
+    /// The lateness of the waits so far.
+    pub fn lateness(&self) -> Lateness {
+        let quantile = |q: f64| {
+            let rank = ((self.waits as f64 - 1.0) * q).round().max(0.0) as u64;
+            let mut seen = 0;
+            for (us, &n) in self.histogram.iter().enumerate() {
+                seen += n;
+                if seen > rank {
+                    // the last bucket holds everything later: say the largest
+                    return if us + 1 == BUCKETS {
+                        self.max_ns
+                    } else {
+                        us as u64 * 1_000
+                    };
+                }
+            }
+            self.max_ns
+        };
+        Lateness {
+            waits: self.waits,
+            late: self.late,
+            p50_ns: if self.waits > 0 { quantile(0.5) } else { 0 },
+            p99_ns: if self.waits > 0 { quantile(0.99) } else { 0 },
+            max_ns: self.max_ns,
+        }
+    }
+}
+
+/// `ppoll` on `fd` (none: only the timeout) for `dt_ns`; whether `fd` became readable.
+fn poll(fd: Option<libc::c_int>, dt_ns: u64) -> bool {
+    let ts = libc::timespec {
+        tv_sec: (dt_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (dt_ns % 1_000_000_000) as libc::c_long,
+    };
+    let mut pfd = libc::pollfd {
+        fd: fd.unwrap_or(-1),
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    // SAFETY: ppoll reads one valid pollfd (a negative fd is ignored) and the timespec; the
+    // signal mask pointer may be null.
+    let n = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+    n > 0 && pfd.revents != 0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_margin_jumps_to_a_late_wake_up_and_shrinks_slowly() {
+        let mut w = Waker::new();
+        w.adapt(150_000);
+        assert_eq!(w.margin_ns(), 155_000);
+        w.adapt(0);
+        assert_eq!(w.margin_ns(), 155_000 - 150_000 / SHRINK);
+        for _ in 0..1000 {
+            w.adapt(0);
+        }
+        assert_eq!(w.margin_ns(), MIN_MARGIN_NS);
+        w.adapt(10_000_000);
+        assert_eq!(w.margin_ns(), MAX_MARGIN_NS);
+    }
+
+    #[test]
+    fn waits_end_at_their_instant_and_are_counted() {
+        let mut w = Waker::new();
+        for _ in 0..20 {
+            let until = monotonic_ns() + 2_000_000;
+            w.wait(None, until);
+            assert!(monotonic_ns() >= until);
+        }
+        let l = w.lateness();
+        assert_eq!(l.waits, 20);
+        assert!(l.p50_ns <= l.p99_ns && l.p99_ns <= l.max_ns.max(l.p99_ns));
+    }
+
+    #[test]
+    fn quantiles_come_from_the_histogram() {
+        let mut w = Waker::new();
+        for late in [0, 0, 0, 3_000, 500_000_000] {
+            w.count(late);
+        }
+        let l = w.lateness();
+        assert_eq!((l.waits, l.late), (5, 2));
+        assert_eq!(l.p50_ns, 0);
+        assert_eq!(l.p99_ns, 500_000_000);
+        assert_eq!(l.max_ns, 500_000_000);
+    }
+}
