@@ -21,6 +21,19 @@ const RATE: f64 = 100.0;
 /// Writes a static simulator recording of `duration_s` at 100 Hz with noise levels `noise`:
 /// the `raw` channel, and with `filtered` also msharkf's output of it.
 fn static_recording(path: &Path, duration_s: f64, seed: u64, noise: NoiseConfig, filtered: bool) {
+    static_recording_with_ramp(path, duration_s, seed, noise, filtered, [0.0; 6]);
+}
+
+/// [`static_recording`] with a rate ramp added to each axis (gyr x, y, z in rad/s², acc x, y,
+/// z in m/s³): a drift such as a warm-up's.
+fn static_recording_with_ramp(
+    path: &Path,
+    duration_s: f64,
+    seed: u64,
+    noise: NoiseConfig,
+    filtered: bool,
+    ramp: [f64; 6],
+) {
     let mut sim = Simulator::new(&SimConfig {
         rate_hz: RATE,
         seed,
@@ -35,7 +48,12 @@ fn static_recording(path: &Path, duration_s: f64, seed: u64, noise: NoiseConfig,
     });
     let n = (duration_s * RATE) as usize;
     for k in 0..n {
-        let s = sim.next_sample();
+        let mut s = sim.next_sample();
+        let t = k as f64 / RATE;
+        for i in 0..3 {
+            s.gyr[i] += ramp[i] * t;
+            s.acc[i] += ramp[3 + i] * t;
+        }
         let raw = RawImuSample {
             seq: k as u64,
             session: 1,
@@ -128,6 +146,8 @@ fn json_has_the_documented_fields_and_recovers_the_simulator_levels() {
             "B",
             "B_tau_s",
             "K",
+            "R",
+            "R_removed",
             "K_sd_ln_bound",
         ];
         want.sort();
@@ -218,6 +238,83 @@ fn two_topics_are_labelled_and_the_table_names_units() {
     for s in ["rad/s/√Hz", "°/√h", "°/h", "µg/√Hz", "µg", "gyr", "acc"] {
         assert!(table.contains(s), "table lacks {s}:\n{table}");
     }
+}
+
+/// A drift on one axis (acc z, 40 times the slope its rate random walk leaves by chance over
+/// 30 minutes) is reported as R, flagged in the table as what the curve shows as rate random
+/// walk, and `--detrend` removes it: every axis' terms are then those of the same recording
+/// without the drift, detrended.
+#[test]
+fn a_drift_is_flagged_and_detrend_removes_it() {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("mti-allan-ramp-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let k = NoiseConfig::default().acc.rate_random_walk;
+    let ramp = 40.0 * mti_filter::allan::trend::chance_slope_sd(k, 1800.0);
+    let pure = dir.join("pure.mcap");
+    let drift = dir.join("drift.mcap");
+    let noise = NoiseConfig::default();
+    static_recording_with_ramp(&pure, 1800.0, 11, noise, false, [0.0; 6]);
+    static_recording_with_ramp(
+        &drift,
+        1800.0,
+        11,
+        noise,
+        false,
+        [0.0, 0.0, 0.0, 0.0, 0.0, ramp],
+    );
+    let json = |p: &Path, extra: &[&str]| -> Vec<Value> {
+        let mut args = vec!["allan", p.to_str().unwrap(), "--json"];
+        args.extend_from_slice(extra);
+        ok(&mti(&args))
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect()
+    };
+    let (pure_plain, pure_detrended) = (json(&pure, &[]), json(&pure, &["--detrend"]));
+    let (plain, detrended) = (json(&drift, &[]), json(&drift, &["--detrend"]));
+    let r = plain[5]["R"].as_f64().unwrap();
+    assert!((r / ramp - 1.0).abs() < 0.1, "R {r} for a ramp of {ramp}");
+    assert_eq!(plain[5]["R_removed"], false);
+    assert_eq!(detrended[5]["R_removed"], true);
+    assert_eq!(
+        detrended[5]["R"].as_f64(),
+        Some(r),
+        "R is reported either way"
+    );
+    let k_pure = pure_plain[5]["K"].as_f64().unwrap();
+    let k_plain = plain[5]["K"].as_f64().unwrap();
+    eprintln!(
+        "acc z: R {r:.3e} (ramp {ramp:.3e}); K {k_plain:.3e} with the drift, {k_pure:.3e} without"
+    );
+    assert!(
+        k_plain > 1.5 * k_pure,
+        "the drift left in reads as K {k_plain}"
+    );
+    for axis in 0..6 {
+        for term in ["N", "B", "K"] {
+            let (a, b) = (&detrended[axis][term], &pure_detrended[axis][term]);
+            match (a.as_f64(), b.as_f64()) {
+                (Some(x), Some(y)) => {
+                    assert!((x / y - 1.0).abs() < 1e-6, "axis {axis} {term}: {x} vs {y}")
+                }
+                _ => assert_eq!(a, b, "axis {axis} {term}"),
+            }
+        }
+    }
+    // the table flags the drifting axis only, and not once it is removed
+    let table = ok(&mti(&["allan", drift.to_str().unwrap()]));
+    assert!(table.contains("R (× chance)"), "{table}");
+    let flagged: Vec<&str> = table
+        .lines()
+        .filter(|l| l.contains("a rate ramp"))
+        .collect();
+    assert_eq!(flagged.len(), 1, "{table}");
+    assert!(flagged[0].starts_with("acc z:"), "{table}");
+    let table = ok(&mti(&["allan", drift.to_str().unwrap(), "--detrend"]));
+    assert!(table.contains("removed first (--detrend)"), "{table}");
+    assert!(!table.contains("a rate ramp"), "{table}");
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

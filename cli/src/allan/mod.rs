@@ -203,7 +203,8 @@ pub struct JsonAxis<'a> {
     pub sensor: &'static str,
     /// `x`, `y` or `z`.
     pub axis: &'static str,
-    /// Curve and terms (`taus_s`, `adev`, `ci_low`, `ci_high`, `N`, `B`, `B_tau_s`, `K`).
+    /// Curve and terms (`taus_s`, `adev`, `ci_low`, `ci_high`, `N`, `B`, `B_tau_s`, `K`, `R`,
+    /// `R_removed`).
     #[serde(flatten)]
     pub allan: &'a AxisAllan,
     /// The best relative standard error any estimator can give K on a record of this length
@@ -254,6 +255,18 @@ pub fn hours_text(hours: Option<f64>) -> String {
     })
 }
 
+/// How many times larger an axis' rate ramp R is than the slope its rate random walk K alone
+/// leaves on a record of `duration_s` seconds by chance
+/// ([`mti_filter::allan::trend::chance_slope_sd`]), dimensionless. `None` without R or K.
+pub fn ramp_significance(a: &AxisAllan, duration_s: f64) -> Option<f64> {
+    let sd = allan::trend::chance_slope_sd(a.k?, duration_s);
+    (sd > 0.0).then(|| a.r.map(|r| r.abs() / sd)).flatten()
+}
+
+/// Above this [`ramp_significance`] the table says the ramp is a drift, not chance, and that
+/// `--detrend` removes it.
+pub const RAMP_WARN: f64 = 4.0;
+
 fn opt(v: Option<f64>, f: impl Fn(f64) -> String) -> String {
     v.map_or("-".to_owned(), f)
 }
@@ -263,16 +276,21 @@ pub fn table(t: &TopicAllan) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{}: {} samples at {:.1} Hz ({:.2} h); IEEE Std 952 terms (N at τ = 1 s, B = min σ/0.664, K at τ = 3 s)",
+        "{}: {} samples at {:.1} Hz ({:.2} h); IEEE Std 952 terms (N at τ = 1 s, B = min σ/0.664, K at τ = 3 s, R the rate's slope){}",
         t.topic.name(),
         t.samples,
         t.rate_hz,
-        t.samples as f64 / t.rate_hz / 3600.0
+        t.samples as f64 / t.rate_hz / 3600.0,
+        if t.axes.iter().any(|a| a.r_removed) {
+            "; R's straight line removed first (--detrend)"
+        } else {
+            ""
+        }
     );
     let _ = writeln!(
         s,
-        "{:<4} {:<2} {:>28} {:>24} {:>9} {:>28} {:>8}",
-        "", "", "N", "B", "B τ (s)", "K", "K ±1σ"
+        "{:<4} {:<2} {:>28} {:>24} {:>9} {:>28} {:>8} {:>26}",
+        "", "", "N", "B", "B τ (s)", "K", "K ±1σ", "R (× chance)"
     );
     let duration_s = t.samples as f64 / t.rate_hz;
     for ((sensor, axis), a) in AXES.iter().zip(&t.axes) {
@@ -314,15 +332,35 @@ pub fn table(t: &TopicAllan) -> String {
         let kp = opt(k_precision(a, duration_s), |v| {
             format!("{:.1} %", 100.0 * v)
         });
+        let unit = if gyr { "rad/s²" } else { "m/s³" };
+        let r = opt(a.r, |v| {
+            let times = opt(ramp_significance(a, duration_s), |x| format!("{x:.1}×"));
+            format!("{v:+.2e} {unit} {times:>6}")
+        });
         let _ = writeln!(
             s,
-            "{sensor:<4} {axis:<2} {n:>28} {b:>24} {bt:>9} {k:>28} {kp:>8}"
+            "{sensor:<4} {axis:<2} {n:>28} {b:>24} {bt:>9} {k:>28} {kp:>8} {r:>26}"
         );
     }
     let _ = writeln!(
         s,
         "K ±1σ: the Cramér–Rao bound on K's relative error at these N and K for this record's length"
     );
+    let _ = writeln!(
+        s,
+        "R (× chance): the rate's least-squares slope, and how many times the slope rate random walk K leaves by chance (K·√(1.2/T))"
+    );
+    for ((sensor, axis), a) in AXES.iter().zip(&t.axes) {
+        if let Some(x) = ramp_significance(a, duration_s)
+            && x > RAMP_WARN
+            && !a.r_removed
+        {
+            let _ = writeln!(
+                s,
+                "{sensor} {axis}: a rate ramp {x:.0}× what rate random walk leaves by chance: a drift (a warm-up?) that the curve shows as rate random walk; --detrend removes it"
+            );
+        }
+    }
     for (name, axes) in [("gyr", &t.axes[..3]), ("acc", &t.axes[3..])] {
         if let Some((worst, hours)) = k_precision_warning(axes, duration_s) {
             let _ = writeln!(

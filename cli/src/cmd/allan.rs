@@ -1,5 +1,5 @@
 //! `mti allan FILE.mcap [--topic raw|filtered ...] [--json] [--plot F.png|svg]
-//! [--emit-config F.toml] [--kalibr F.yaml]`: the Allan deviation of a static recording, its
+//! [--emit-config F.toml] [--kalibr F.yaml] [--detrend]`: the Allan deviation of a static recording, its
 //! IEEE Std 952 noise terms per axis, a figure, and the parameters they give a filter or Kalibr.
 
 use crate::allan::{self, JsonAxis, Topic, TopicAllan};
@@ -34,6 +34,11 @@ pub struct AllanArgs {
     /// Averaging times per decade.
     #[arg(long, default_value_t = 10)]
     points_per_decade: u32,
+    /// Remove each axis' straight-line fit (the rate ramp R: a warm-up or temperature drift)
+    /// before the analysis. It also removes the straight-line part of a rate random walk, which
+    /// lowers K (3 % in the median of ten 3-hour records, much more in a few).
+    #[arg(long)]
+    detrend: bool,
 }
 
 /// Samples per axis above which a progress bar is shown.
@@ -70,6 +75,7 @@ pub fn run(common: &Common, args: AllanArgs) -> Result<()> {
     }
     let options = AllanOptions {
         taus: TauSpec::PerDecade(args.points_per_decade),
+        detrend: args.detrend,
         ..AllanOptions::default()
     };
     let mut results: Vec<TopicAllan> = Vec::new();

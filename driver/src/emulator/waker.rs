@@ -17,8 +17,30 @@ pub const MAX_MARGIN_NS: u64 = 200_000;
 const SPARE_NS: u64 = 5_000;
 /// How slowly the margin shrinks: by 1/`SHRINK` of its excess per wake-up.
 const SHRINK: u64 = 32;
-/// Histogram buckets of lateness, 1 µs each; the last one holds everything later.
-const BUCKETS: usize = 2001;
+/// Histogram buckets of lateness: 1 µs each below [`FINE_US`], then 100 µs each up to 200 ms;
+/// the last one holds everything later.
+const BUCKETS: usize = FINE_US + 1981;
+/// Below this lateness the buckets are 1 µs wide, µs.
+const FINE_US: usize = 2000;
+
+/// The bucket of a lateness in µs.
+fn bucket_of(us: u64) -> usize {
+    let us = us as usize;
+    if us < FINE_US {
+        us
+    } else {
+        (FINE_US + (us - FINE_US) / 100).min(BUCKETS - 1)
+    }
+}
+
+/// The lateness a bucket stands for (its lower end), ns.
+fn bucket_ns(b: usize) -> u64 {
+    if b < FINE_US {
+        b as u64 * 1_000
+    } else {
+        (FINE_US + (b - FINE_US) * 100) as u64 * 1_000
+    }
+}
 
 /// Lateness of the waits that reached their instant, ns.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -27,9 +49,10 @@ pub struct Lateness {
     pub waits: u64,
     /// Of those, how many returned after the instant plus 1 µs.
     pub late: u64,
-    /// Median lateness, ns (1 µs resolution).
+    /// Median lateness, ns (resolution as `p99_ns`).
     pub p50_ns: u64,
-    /// 99th percentile lateness, ns (1 µs resolution; beyond 2 ms, the largest).
+    /// 99th percentile lateness, ns (1 µs resolution below 2 ms, 100 µs up to 200 ms; beyond,
+    /// the largest).
     pub p99_ns: u64,
     /// Largest lateness, ns.
     pub max_ns: u64,
@@ -108,8 +131,7 @@ impl Waker {
             self.late += 1;
         }
         self.max_ns = self.max_ns.max(late_ns);
-        let bucket = ((late_ns / 1_000) as usize).min(BUCKETS - 1);
-        if let Some(b) = self.histogram.get_mut(bucket) {
+        if let Some(b) = self.histogram.get_mut(bucket_of(late_ns / 1_000)) {
             *b += 1;
         }
     }
@@ -126,7 +148,7 @@ impl Waker {
                     return if us + 1 == BUCKETS {
                         self.max_ns
                     } else {
-                        us as u64 * 1_000
+                        bucket_ns(us)
                     };
                 }
             }
@@ -202,5 +224,16 @@ mod tests {
         assert_eq!(l.p50_ns, 0);
         assert_eq!(l.p99_ns, 500_000_000);
         assert_eq!(l.max_ns, 500_000_000);
+        let mut w = Waker::new();
+        for late in [1_500, 2_450_000, 2_450_000, 2_450_000, 150_000_000] {
+            w.count(late);
+        }
+        let l = w.lateness();
+        assert_eq!(l.p50_ns, 2_400_000);
+        assert_eq!(l.p99_ns, 150_000_000);
+        assert_eq!(bucket_ns(bucket_of(1_999)), 1_999_000);
+        assert_eq!(bucket_ns(bucket_of(2_000)), 2_000_000);
+        assert_eq!(bucket_ns(bucket_of(199_999)), 199_900_000);
+        assert_eq!(bucket_of(10_000_000), BUCKETS - 1);
     }
 }

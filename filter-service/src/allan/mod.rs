@@ -14,12 +14,14 @@
 //! On top of the curve: confidence intervals from Greenhall's equivalent degrees of freedom
 //! ([`edf`]), the IEEE Std 952 noise terms N, B and K ([`terms`]), unit conversions
 //! ([`units`]), and the outputs a user feeds elsewhere: filter parameters and a Kalibr IMU
-//! file ([`export`]); and how well a record's length can pin K at all ([`bounds`]).
+//! file ([`export`]); how well a record's length can pin K at all ([`bounds`]); and the
+//! rate ramp R, reported and optionally removed first ([`trend`]).
 
 pub mod bounds;
 pub mod edf;
 pub mod export;
 pub mod terms;
+pub mod trend;
 pub mod units;
 
 use serde::Serialize;
@@ -93,6 +95,13 @@ impl Phase {
     /// their mean. The sums are compensated (Kahan–Babuška), so the phase carries no
     /// accumulated rounding error beyond one rounding per point.
     pub fn from_rate(y: &[f64], fs: f64) -> Result<Self, AllanError> {
+        Self::from_rate_without_ramp(y, fs, 0.0)
+    }
+
+    /// [`from_rate`](Self::from_rate) of `y` minus the straight line of slope `ramp` (u/s)
+    /// through zero at the record's middle ([`trend::ramp_at`]): the phase of a detrended
+    /// rate. A `ramp` of 0 gives exactly [`from_rate`](Self::from_rate).
+    pub fn from_rate_without_ramp(y: &[f64], fs: f64, ramp: f64) -> Result<Self, AllanError> {
         if !(fs.is_finite() && fs > 0.0) {
             return Err(AllanError::BadRate(fs));
         }
@@ -112,8 +121,13 @@ impl Phase {
         let mut theta = Vec::with_capacity(y.len() + 1);
         theta.push(0.0);
         let (mut s, mut c) = (0.0f64, 0.0f64);
-        for &v in y {
-            let x = v - mean;
+        let n = y.len();
+        for (i, &v) in y.iter().enumerate() {
+            let x = if ramp == 0.0 {
+                v - mean
+            } else {
+                v - mean - trend::ramp_at(i, n, fs, ramp)
+            };
             let t = s + x;
             if s.abs() >= x.abs() {
                 c += (s - t) + x;
@@ -316,6 +330,10 @@ pub struct AllanOptions {
     pub ci_noise: CiNoise,
     /// How the noise terms are read from the curve.
     pub terms: TermOptions,
+    /// Remove the rate's straight-line fit (the rate ramp R, [`trend`]) before the analysis.
+    /// Default false: it also removes the straight-line part of a rate random walk, which
+    /// lowers K (by 3 % in the median of ten 3-hour records, more in a few; see [`trend`]).
+    pub detrend: bool,
 }
 
 impl Default for AllanOptions {
@@ -325,12 +343,14 @@ impl Default for AllanOptions {
             confidence: ONE_SIGMA,
             ci_noise: CiNoise::Auto,
             terms: TermOptions::default(),
+            detrend: false,
         }
     }
 }
 
 /// The Allan analysis of one axis. Serialises with the field names of `mti allan --json`
-/// (`taus_s`, `adev`, `ci_low`, `ci_high`, `N`, `B`, `B_tau_s`, `K`), SI units; a term that
+/// (`taus_s`, `adev`, `ci_low`, `ci_high`, `N`, `B`, `B_tau_s`, `K`, `R`, `R_removed`), SI
+/// units; a term that
 /// could not be estimated is `null`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct AxisAllan {
@@ -354,6 +374,13 @@ pub struct AxisAllan {
     /// Rate random walk K, u/√s: the slope +½ line at τ = 3 s.
     #[serde(rename = "K")]
     pub k: Option<f64>,
+    /// Rate ramp R, u/s: the least-squares slope of the rate against time ([`trend`]).
+    #[serde(rename = "R")]
+    pub r: Option<f64>,
+    /// Whether R's straight line was removed before the curve was computed
+    /// ([`AllanOptions::detrend`]).
+    #[serde(rename = "R_removed")]
+    pub r_removed: bool,
     /// Averaging factors m (τ = m/f_s). Not serialised.
     #[serde(skip)]
     pub m: Vec<usize>,
@@ -388,10 +415,17 @@ pub fn analyse_axis(
         });
     }
     options.terms.validate()?;
-    let phase = Phase::from_rate(samples, fs)?;
+    let ramp = trend::rate_ramp(samples, fs);
+    let phase = match ramp {
+        Some(r) if options.detrend => Phase::from_rate_without_ramp(samples, fs, r)?,
+        _ => Phase::from_rate(samples, fs)?,
+    };
     let m = averaging_factors(&options.taus, samples.len(), fs)?;
     let curve = curve_of(&phase, m);
-    analyse_curve(curve, options)
+    let mut a = analyse_curve(curve, options)?;
+    a.r = ramp;
+    a.r_removed = options.detrend && ramp.is_some();
+    Ok(a)
 }
 
 /// The analysis of an already computed curve (see [`analyse_axis`]).
@@ -437,6 +471,8 @@ pub fn analyse_curve(curve: AllanCurve, options: &AllanOptions) -> Result<AxisAl
         b: terms.b,
         b_tau_s: terms.b_tau_s,
         k: terms.k,
+        r: None,
+        r_removed: false,
         taus_s: curve.taus_s,
         adev: curve.adev,
         ci_low,
