@@ -32,19 +32,12 @@ use rand_distr::StandardNormal;
 
 const FS: f64 = 100.0;
 
+#[path = "../tests/support/records.rs"]
+mod records;
+
+/// White noise of density `n` plus rate random walk `k`, `len` samples at [`FS`].
 fn white_rrw(seed: u64, len: usize, n: f64, k: f64) -> Vec<f64> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let (sw, sk) = (n * FS.sqrt(), k / FS.sqrt());
-    let mut walk = 0.0;
-    (0..len)
-        .map(|_| {
-            let w: f64 = rng.sample(StandardNormal);
-            let r: f64 = rng.sample(StandardNormal);
-            let v = 0.3 + walk + sw * w;
-            walk += sk * r;
-            v
-        })
-        .collect()
+    records::white_rrw_ramp(seed, len, FS, n, k, 0.0)
 }
 
 /// [`white_rrw`] plus the simulator's Gauss–Markov bias (`driver/src/sim/noise.rs`): instability

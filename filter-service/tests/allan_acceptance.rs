@@ -16,24 +16,17 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
+mod support {
+    pub mod records;
+}
+
 const FS: f64 = 100.0;
 const HOURS3: usize = 3 * 3600 * 100;
 const HOURS12: usize = 12 * 3600 * 100;
 
 /// White noise of density `n` (u/√Hz) plus rate random walk `k` (u/√s), `len` samples.
 fn white_rrw(seed: u64, len: usize, n: f64, k: f64) -> Vec<f64> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let (sw, sk) = (n * FS.sqrt(), k / FS.sqrt());
-    let mut walk = 0.0;
-    (0..len)
-        .map(|_| {
-            let w: f64 = rng.sample(StandardNormal);
-            let r: f64 = rng.sample(StandardNormal);
-            let v = 0.3 + walk + sw * w;
-            walk += sk * r;
-            v
-        })
-        .collect()
+    support::records::white_rrw_ramp(seed, len, FS, n, k, 0.0)
 }
 
 /// A first-order Gauss–Markov bias of instability `b` (u) and correlation time `tc` (s),

@@ -7,9 +7,10 @@
 
 use mti_filter::allan::trend::chance_slope_sd;
 use mti_filter::allan::{AllanOptions, AxisAllan, analyse_axis};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
-use rand_distr::StandardNormal;
+
+mod support {
+    pub mod records;
+}
 
 const FS: f64 = 100.0;
 const LEN: usize = 3 * 3600 * 100;
@@ -19,18 +20,7 @@ const K: f64 = 2.0e-5;
 
 /// White noise of density `N` plus rate random walk `K`, plus a ramp of `ramp` u/s.
 fn record(seed: u64, ramp: f64) -> Vec<f64> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let (sw, sk) = (N * FS.sqrt(), K / FS.sqrt());
-    let mut walk = 0.0;
-    (0..LEN)
-        .map(|i| {
-            let w: f64 = rng.sample(StandardNormal);
-            let r: f64 = rng.sample(StandardNormal);
-            let v = 0.3 + walk + sw * w + ramp * i as f64 / FS;
-            walk += sk * r;
-            v
-        })
-        .collect()
+    support::records::white_rrw_ramp(seed, LEN, FS, N, K, ramp)
 }
 
 /// Per record: (pure, pure detrended, ramped, ramped detrended), on two threads.

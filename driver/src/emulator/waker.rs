@@ -2,21 +2,25 @@
 //! latency timer have no scheduling latency; a process woken by a kernel timer does (5–100 µs
 //! on a virtual machine, more when its CPU has gone idle), and every microsecond of it would
 //! reach the host as transport delay that no stamp estimator can see. So the wait sleeps until
-//! a margin before the instant and spins the rest; the margin follows how late the sleeps
-//! have been woken (it grows at once to a late wake-up and shrinks slowly, within
-//! [`MIN_MARGIN_NS`]..=[`MAX_MARGIN_NS`]), so the spinning costs that margin per wake-up and
-//! no more. What is left late (a sleep woken after the instant itself) is counted.
+//! a margin before the instant and spins the rest. The margin tracks the 90th percentile of
+//! how late the sleeps have been woken, within [`MIN_MARGIN_NS`]..=[`MAX_MARGIN_NS`], so the
+//! spinning costs about that margin per wake-up: at 2000 Hz on a 2 MBd line (a converter
+//! packet every 0.31 ms) the emulator took 13 % of a core without spinning, 39 % with a
+//! margin that jumped to each late wake-up (up to 200 µs). Lateness beyond the margin (a
+//! preempted emulator) is left, and counted.
 
 use mti_schemas::time::monotonic_ns;
 
 /// The least margin, ns.
 pub const MIN_MARGIN_NS: u64 = 10_000;
 /// The most margin, ns: bounds the CPU one wake-up can spin away.
-pub const MAX_MARGIN_NS: u64 = 200_000;
-/// Spare margin above the recent sleep overshoot, ns.
+pub const MAX_MARGIN_NS: u64 = 60_000;
+/// Spare margin above the sleep overshoot, ns.
 const SPARE_NS: u64 = 5_000;
-/// How slowly the margin shrinks: by 1/`SHRINK` of its excess per wake-up.
-const SHRINK: u64 = 32;
+/// The margin's step per wake-up, ns: down one step when the overshoot (plus
+/// [`SPARE_NS`]) was within it, up nine when it was not, so it settles where one in ten is not
+/// (the 90th percentile).
+const STEP_NS: u64 = 1_000;
 /// Histogram buckets of lateness: 1 µs each below [`FINE_US`], then 100 µs each up to 200 ms;
 /// the last one holds everything later.
 const BUCKETS: usize = FINE_US + 1981;
@@ -118,9 +122,9 @@ impl Waker {
     fn adapt(&mut self, overshoot_ns: u64) {
         let want = overshoot_ns.saturating_add(SPARE_NS);
         self.margin_ns = if want > self.margin_ns {
-            want
+            self.margin_ns + 9 * STEP_NS
         } else {
-            self.margin_ns - (self.margin_ns - want) / SHRINK
+            self.margin_ns.saturating_sub(STEP_NS)
         }
         .clamp(MIN_MARGIN_NS, MAX_MARGIN_NS);
     }
@@ -186,18 +190,28 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_margin_jumps_to_a_late_wake_up_and_shrinks_slowly() {
+    fn the_margin_settles_at_the_90th_percentile_of_the_overshoot() {
         let mut w = Waker::new();
-        w.adapt(150_000);
-        assert_eq!(w.margin_ns(), 155_000);
-        w.adapt(0);
-        assert_eq!(w.margin_ns(), 155_000 - 150_000 / SHRINK);
+        // overshoots 0, 2, ..., 98 µs in a scrambled order, many times: the 90th percentile
+        // plus the spare is 90 + 5 µs, beyond the largest margin
+        for round in 0..200u64 {
+            for i in 0..50u64 {
+                w.adapt(((i * 17 + round) % 50) * 2_000);
+            }
+        }
+        assert_eq!(w.margin_ns(), MAX_MARGIN_NS);
+        // overshoots 0..40 µs: p90 36 µs, plus 5
+        for round in 0..200u64 {
+            for i in 0..40u64 {
+                w.adapt(((i * 7 + round) % 40) * 1_000);
+            }
+        }
+        let m = w.margin_ns();
+        assert!((38_000..=44_000).contains(&m), "margin {m}");
         for _ in 0..1000 {
             w.adapt(0);
         }
         assert_eq!(w.margin_ns(), MIN_MARGIN_NS);
-        w.adapt(10_000_000);
-        assert_eq!(w.margin_ns(), MAX_MARGIN_NS);
     }
 
     #[test]
