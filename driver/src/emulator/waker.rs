@@ -104,7 +104,8 @@ impl Waker {
         let until_ns = until_ns.min(now + 50_000_000);
         let wake = until_ns.saturating_sub(self.margin_ns);
         if wake > now {
-            if poll(fd, wake - now) {
+            if poll(fd, wake - now) != Woken::Timeout {
+                // input, or a signal (the stop request): the caller looks first
                 return;
             }
             let overshoot = monotonic_ns().saturating_sub(wake);
@@ -168,8 +169,19 @@ impl Waker {
     }
 }
 
-/// `ppoll` on `fd` (none: only the timeout) for `dt_ns`; whether `fd` became readable.
-fn poll(fd: Option<libc::c_int>, dt_ns: u64) -> bool {
+/// Why [`poll`] returned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Woken {
+    /// The timeout passed.
+    Timeout,
+    /// `fd` has something (input, or a hang-up).
+    Ready,
+    /// A signal, or an error.
+    Interrupted,
+}
+
+/// `ppoll` on `fd` (none: only the timeout) for `dt_ns`.
+fn poll(fd: Option<libc::c_int>, dt_ns: u64) -> Woken {
     let ts = libc::timespec {
         tv_sec: (dt_ns / 1_000_000_000) as libc::time_t,
         tv_nsec: (dt_ns % 1_000_000_000) as libc::c_long,
@@ -182,7 +194,11 @@ fn poll(fd: Option<libc::c_int>, dt_ns: u64) -> bool {
     // SAFETY: ppoll reads one valid pollfd (a negative fd is ignored) and the timespec; the
     // signal mask pointer may be null.
     let n = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
-    n > 0 && pfd.revents != 0
+    match n {
+        0 => Woken::Timeout,
+        n if n > 0 => Woken::Ready,
+        _ => Woken::Interrupted,
+    }
 }
 
 #[cfg(test)]

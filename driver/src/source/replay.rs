@@ -1,6 +1,12 @@
 //! Replay of a recording's `raw` channel: the original spacing scaled by a speed factor, or as
 //! fast as the consumers take it. Device times and stamps come from the file; the publisher
 //! numbers the samples and sets `publish_ns` anew, one session per pass.
+//!
+//! Pacing keeps the recorded spacing, not the recording's absolute timeline: a sample that
+//! goes out more than [`RESCHEDULE_NS`] after its instant (the host held the driver off the
+//! CPU) moves the rest of the pass on by that much, so the samples after it keep their
+//! spacing instead of leaving back to back to catch up. The pass then ends that much later;
+//! how often and by how much is logged (`fell_behind`, `behind_ms`).
 
 use super::sim::sleep_until;
 use super::{Source, SourceSample};
@@ -10,6 +16,10 @@ use mti_schemas::recording::RawStream;
 use mti_schemas::time::monotonic_ns;
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
+
+/// How late after its instant a paced sample may go out before the rest of the pass is moved
+/// on, ns: above a wake-up's latency (tens of µs), below the sample period of most recordings.
+pub const RESCHEDULE_NS: u64 = 1_000_000;
 
 /// How fast to replay.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -48,6 +58,10 @@ pub struct ReplaySource {
     index: usize,
     pass_start_ns: u64,
     passes: u64,
+    /// Times a paced sample went out over [`RESCHEDULE_NS`] late.
+    fell_behind: u64,
+    /// How far the passes were moved on, ns.
+    behind_ns: u64,
 }
 
 impl ReplaySource {
@@ -89,6 +103,8 @@ impl ReplaySource {
             index: 0,
             pass_start_ns: 0,
             passes: 0,
+            fell_behind: 0,
+            behind_ns: 0,
         }
     }
 
@@ -143,6 +159,13 @@ impl Source for ReplaySource {
         }
         if self.index >= self.samples.len() {
             if !self.looping || self.samples.is_empty() {
+                if self.fell_behind > 0 {
+                    tracing::info!(
+                        fell_behind = self.fell_behind,
+                        behind_ms = self.behind_ns as f64 / 1e6,
+                        "replay finished later than recorded: the host held it off"
+                    );
+                }
                 return Ok(None);
             }
             self.index = 0;
@@ -156,8 +179,21 @@ impl Source for ReplaySource {
         if let Speed::Factor(x) = self.speed {
             let first = self.samples[0].stamp_ns;
             let offset = (s.stamp_ns.saturating_sub(first) as f64 / x) as u64;
-            if !sleep_until(self.pass_start_ns + offset, stop) {
+            let due = self.pass_start_ns + offset;
+            if !sleep_until(due, stop) {
                 return Ok(None);
+            }
+            let late = monotonic_ns().saturating_sub(due);
+            if late > RESCHEDULE_NS {
+                self.pass_start_ns += late;
+                self.fell_behind += 1;
+                self.behind_ns += late;
+                if self.fell_behind == 1 {
+                    tracing::warn!(
+                        late_ms = late as f64 / 1e6,
+                        "the replay fell behind its schedule (the host held it off); the rest keeps the recorded spacing from here"
+                    );
+                }
             }
         } else if stop.load(std::sync::atomic::Ordering::Relaxed) {
             return Ok(None);
@@ -208,5 +244,39 @@ mod tests {
         let mut once = ReplaySource::new(vec![RawImuSample::default()], Speed::Max, false);
         assert!(once.next_sample(&stop).unwrap().is_some());
         assert!(once.next_sample(&stop).unwrap().is_none());
+    }
+
+    /// A host stall of 60 ms in a 100 Hz replay: the samples after it keep the recorded 10 ms
+    /// spacing (they do not leave back to back to catch up), and the stall is counted.
+    #[test]
+    fn after_a_stall_the_replay_keeps_the_spacing() {
+        let samples: Vec<_> = (0..12u64)
+            .map(|k| RawImuSample {
+                seq: k,
+                stamp_ns: k * 10_000_000,
+                ..Default::default()
+            })
+            .collect();
+        let stop = AtomicBool::new(false);
+        let mut r = ReplaySource::new(samples, Speed::Factor(1.0), false);
+        let mut out = Vec::new();
+        while let Some(s) = r.next_sample(&stop).unwrap() {
+            out.push(s.raw.recv_ns);
+            if s.raw.seq == 4 {
+                std::thread::sleep(std::time::Duration::from_millis(60));
+            }
+        }
+        assert_eq!(out.len(), 12);
+        assert!(
+            r.fell_behind >= 1 && r.behind_ns >= 50_000_000,
+            "{} {}",
+            r.fell_behind,
+            r.behind_ns
+        );
+        // seq 5 goes out late; 6 and after keep their spacing from it
+        for w in out[5..].windows(2) {
+            let gap = w[1] - w[0];
+            assert!(gap >= 9_000_000, "gap {gap} ns after the stall");
+        }
     }
 }
