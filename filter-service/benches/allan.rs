@@ -9,26 +9,17 @@
 //! `filter-service/scripts/allan_bench.py` times allantools on the same taus.
 
 use mti_filter::allan::{AllanOptions, TauSpec, analyse_axes, oadev};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
-use rand_distr::StandardNormal;
 use std::time::Instant;
 
 const FS: f64 = 100.0;
 const LEN: usize = 3600 * 100;
 
+#[path = "../tests/support/records.rs"]
+mod records;
+
+/// An hour of white noise of density `n` plus rate random walk `k` at [`FS`].
 fn axis(seed: u64, n: f64, k: f64) -> Vec<f64> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let (sw, sk) = (n * FS.sqrt(), k / FS.sqrt());
-    let mut walk = 0.0;
-    (0..LEN)
-        .map(|_| {
-            let w: f64 = rng.sample(StandardNormal);
-            let r: f64 = rng.sample(StandardNormal);
-            walk += sk * r;
-            walk + sw * w
-        })
-        .collect()
+    records::white_rrw_ramp(seed, LEN, FS, n, k, 0.0)
 }
 
 /// (median, min) of 15 timed runs after a warm-up, ms. The minimum is the compute time least

@@ -123,11 +123,7 @@ impl Phase {
         let (mut s, mut c) = (0.0f64, 0.0f64);
         let n = y.len();
         for (i, &v) in y.iter().enumerate() {
-            let x = if ramp == 0.0 {
-                v - mean
-            } else {
-                v - mean - trend::ramp_at(i, n, fs, ramp)
-            };
+            let x = v - mean - trend::ramp_at(i, n, fs, ramp);
             let t = s + x;
             if s.abs() >= x.abs() {
                 c += (s - t) + x;
@@ -350,8 +346,7 @@ impl Default for AllanOptions {
 
 /// The Allan analysis of one axis. Serialises with the field names of `mti allan --json`
 /// (`taus_s`, `adev`, `ci_low`, `ci_high`, `N`, `B`, `B_tau_s`, `K`, `R`, `R_removed`), SI
-/// units; a term that
-/// could not be estimated is `null`.
+/// units; a term that could not be estimated is `null`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct AxisAllan {
     /// Averaging times τ, s.
