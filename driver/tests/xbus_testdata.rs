@@ -1,4 +1,4 @@
-//! The Xbus codec against real captures: `shared/testdata/xsens-go-1/` (MTi-G-710, float32)
+//! The Xbus codec against real captures: `testdata/xsens-go-1/` (MTi-G-710, float32)
 //! and the MTi-300 frame of `docs/xbus.md`.
 
 use std::collections::BTreeMap;
@@ -8,10 +8,7 @@ use mti_driver::xbus::{
     frame_bytes, mid, parse_frame,
 };
 
-const DIR: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../../shared/testdata/xsens-go-1"
-);
+const DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../testdata/xsens-go-1");
 
 fn read(name: &str) -> Vec<u8> {
     let path = format!("{DIR}/{name}");
