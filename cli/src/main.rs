@@ -32,6 +32,9 @@ enum Command {
     Eval(cmd::eval::EvalArgs),
     /// Record the live topics (and imu) into an MCAP file.
     Record(cmd::record::RecordArgs),
+    /// Check this host's set-up for a serial MTi (port, permissions, ModemManager, module,
+    /// latency timer, udev rule) and whether the device answers; print the fix for each problem.
+    Doctor(cmd::doctor::DoctorArgs),
     /// Allan deviation of a static recording: noise terms per axis, plot, filter config.
     Allan(cmd::allan::AllanArgs),
     /// Measure latency, throughput, CPU and per-stage costs, each beside a baseline.
@@ -56,6 +59,7 @@ fn main() -> std::process::ExitCode {
         Command::Eval(a) => cmd::eval::run(&cli.common, a),
         Command::Record(a) => cmd::record::run(&cli.common, a),
         Command::Allan(a) => cmd::allan::run(&cli.common, a),
+        Command::Doctor(a) => cmd::doctor::run(&cli.common, a),
         Command::Bench(a) => bench::run(&cli.common, a),
         Command::Soak(a) => soak::run(&cli.common, a),
         Command::BenchRole(a) => bench::roles::run(&cli.common, a),

@@ -35,8 +35,12 @@ pub struct DriverConfig {
     pub clock_drift_ppm: f64,
     /// Simulator error levels (`[driver.noise]`, `[driver.noise.gyr]`, `[driver.noise.acc]`).
     pub noise: NoiseConfig,
-    /// Serial source: the port path, or `auto` (default) for the first Xsens USB device.
+    /// Serial source: the port path, `auto` (default) for the Xsens USB ports, or several
+    /// paths separated by commas; with `device_id` the driver takes the candidate that has it.
     pub port: String,
+    /// Serial source: only the device with this device id (8 hex digits as the device and
+    /// `mti doctor` print it, e.g. `037003F2`); absent (default): the first that answers.
+    pub device_id: Option<String>,
     /// Serial source: line rate, Bd; tried first and set on the device if it answers at
     /// another rate. Absent (default): probe the usual rates and keep the device's.
     pub baud: Option<u32>,
@@ -58,6 +62,7 @@ impl Default for DriverConfig {
             clock_drift_ppm: 20.0,
             noise: NoiseConfig::default(),
             port: "auto".to_owned(),
+            device_id: None,
             baud: None,
             outputs: Output::ALL.to_vec(),
             precision: PrecisionName::Float32,
@@ -65,7 +70,25 @@ impl Default for DriverConfig {
     }
 }
 
+/// A device id as the device prints it: 1–8 hex digits, optionally after `0x`.
+pub fn parse_device_id(s: &str) -> Option<crate::xbus::DeviceId> {
+    let hex = s.trim();
+    let hex = hex
+        .strip_prefix("0x")
+        .or_else(|| hex.strip_prefix("0X"))
+        .unwrap_or(hex);
+    if hex.is_empty() || hex.len() > 8 {
+        return None;
+    }
+    u32::from_str_radix(hex, 16).ok().map(crate::xbus::DeviceId)
+}
+
 impl DriverConfig {
+    /// The device asked for (`device_id`), once validated.
+    pub fn wanted_device(&self) -> Option<crate::xbus::DeviceId> {
+        self.device_id.as_deref().and_then(parse_device_id)
+    }
+
     /// Checks every value's range; `origin` names the file (or `command line`).
     pub fn validate(&self, origin: &str) -> Result<(), ConfigError> {
         check_range(origin, "driver.rate", self.rate, 1.0, 2000.0)?;
@@ -103,12 +126,23 @@ impl DriverConfig {
                 reason: "lists an output twice".to_owned(),
             });
         }
-        if self.port.is_empty() {
+        if self.port.is_empty() || self.port.split(',').any(|p| p.trim().is_empty()) {
             return Err(ConfigError::Range {
                 origin: origin.to_owned(),
                 key: "driver.port".to_owned(),
-                value: "\"\"".to_owned(),
-                reason: "must be a serial port path or \"auto\"".to_owned(),
+                value: format!("{:?}", self.port),
+                reason: "must be a serial port path, \"auto\", or paths separated by commas"
+                    .to_owned(),
+            });
+        }
+        if let Some(d) = &self.device_id
+            && parse_device_id(d).is_none()
+        {
+            return Err(ConfigError::Range {
+                origin: origin.to_owned(),
+                key: "driver.device_id".to_owned(),
+                value: format!("{d:?}"),
+                reason: "must be a device id of 1 to 8 hex digits, e.g. \"037003F2\"".to_owned(),
             });
         }
         check_range(
@@ -168,9 +202,12 @@ pub struct DriverOverrides {
     /// Simulator seed (overrides driver.seed).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Serial port path or `auto` (overrides driver.port).
+    /// Serial port path, `auto`, or comma-separated candidates (overrides driver.port).
     #[arg(long)]
     pub port: Option<String>,
+    /// Only the device with this device id, 8 hex digits (overrides driver.device_id).
+    #[arg(long)]
+    pub device_id: Option<String>,
     /// Serial line rate in Bd (overrides driver.baud).
     #[arg(long)]
     pub baud: Option<u32>,
@@ -194,6 +231,9 @@ impl DriverOverrides {
         if let Some(p) = &self.port {
             config.port = p.clone();
         }
+        if self.device_id.is_some() {
+            config.device_id.clone_from(&self.device_id);
+        }
         if self.baud.is_some() {
             config.baud = self.baud;
         }
@@ -216,6 +256,9 @@ impl DriverOverrides {
         }
         if let Some(p) = &self.port {
             args.extend(["--port".to_owned(), p.clone()]);
+        }
+        if let Some(d) = &self.device_id {
+            args.extend(["--device-id".to_owned(), d.clone()]);
         }
         if let Some(b) = self.baud {
             args.extend(["--baud".to_owned(), b.to_string()]);

@@ -141,6 +141,9 @@ struct EmulateArgs {
     /// timer only).
     #[arg(long, default_value_t = 62)]
     usb_packet: usize,
+    /// The device id to answer ReqDID with, hex (several emulated devices side by side).
+    #[arg(long, default_value = "01600A3F")]
+    device_id: String,
     /// Unplug (close the pty, remove the link) this many seconds after the start.
     #[arg(long)]
     unplug_after: Option<f64>,
@@ -289,6 +292,8 @@ fn emulate(cli: &Cli, a: &EmulateArgs) -> Result<()> {
             unplug_every: a.unplug_every,
             log_sent: a.log_sent.clone(),
             ignore_goto_config: a.ignore_goto_config,
+            device_id: mti_driver::config::parse_device_id(&a.device_id)
+                .with_context(|| format!("--device-id {:?}: not 1 to 8 hex digits", a.device_id))?,
             counter_start: a.counter_start,
             stf_start: a.stf_start,
         },
@@ -364,6 +369,7 @@ fn run(cli: Cli) -> Result<()> {
                 request: SetupRequest {
                     baud: driver.baud,
                     outputs,
+                    device_id: driver.wanted_device(),
                 },
             };
             let source = SerialSource::connect(settings)

@@ -30,6 +30,22 @@ pub struct SetupRequest {
     pub baud: Option<u32>,
     /// The output configuration to apply.
     pub outputs: Vec<OutputSetting>,
+    /// Only this device (its device id): another answering device is left measuring and
+    /// refused with [`DeviceError::OtherDevice`]. `None`: whichever answers.
+    pub device_id: Option<DeviceId>,
+}
+
+/// Who a device says it is.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DeviceIdentity {
+    /// The device id.
+    pub device_id: DeviceId,
+    /// The product code, e.g. `MTi-10-2A5G4`.
+    pub product_code: String,
+    /// The firmware revision.
+    pub firmware: FirmwareRev,
+    /// The line rate it answered at, Bd.
+    pub baud: u32,
 }
 
 /// What the device said about itself and what it applied.
@@ -286,33 +302,12 @@ impl Connection {
         if req.outputs.is_empty() {
             return Err(DeviceError::NoOutputs);
         }
-        // A device that just powered up sends WakeUp: answer it within 500 ms.
-        self.await_reply("WakeUp", Duration::from_millis(50), |m| {
-            matches!(m, Message::WakeUp)
-        })?;
-        self.enter_config(req.baud)?;
-        let device_id =
-            match self.request(&Message::ReqDid, 2, |m| matches!(m, Message::DeviceId(_)))? {
-                Message::DeviceId(id) => id,
-                _ => DeviceId(0),
-            };
-        let product_code = match self.request(&Message::ReqProductCode, 2, |m| {
-            matches!(m, Message::ProductCode(_))
-        })? {
-            Message::ProductCode(p) => p,
-            _ => String::new(),
-        };
-        let firmware = match self.request(&Message::ReqFwRev, 2, |m| {
-            matches!(m, Message::FirmwareRev(_))
-        })? {
-            Message::FirmwareRev(f) => f,
-            _ => FirmwareRev {
-                major: 0,
-                minor: 0,
-                revision: 0,
-                build: None,
-            },
-        };
+        let DeviceIdentity {
+            device_id,
+            product_code,
+            firmware,
+            ..
+        } = self.enter_config_and_identify(req.baud)?;
         tracing::info!(
             port = %self.path,
             baud = self.baud,
@@ -322,6 +317,19 @@ impl Connection {
             kind = device_id.device_type().name(),
             "device found"
         );
+        if let Some(want) = req.device_id
+            && want != device_id
+        {
+            // Not ours: leave it measuring, as a driver of its own may expect it.
+            let _ = self.request(&Message::GoToMeasurement, 1, |m| {
+                matches!(m, Message::GoToMeasurementAck)
+            });
+            return Err(DeviceError::OtherDevice {
+                port: self.path.clone(),
+                found: device_id,
+                wanted: want,
+            });
+        }
         if !device_id.is_mti10_series() {
             tracing::warn!(device_id = %device_id, "not an MTi-10 series device; trying anyway");
         }
@@ -355,6 +363,57 @@ impl Connection {
             baud: self.baud,
             applied,
             packet_rate_hz,
+        })
+    }
+
+    /// Asks the device who it is (answering a WakeUp, probing the baud rates with `baud`
+    /// first) and leaves it measuring again; changes nothing of its configuration.
+    pub fn identify(&mut self, baud: Option<u32>) -> Result<DeviceIdentity, DeviceError> {
+        let id = self.enter_config_and_identify(baud)?;
+        self.request(&Message::GoToMeasurement, 2, |m| {
+            matches!(m, Message::GoToMeasurementAck)
+        })?;
+        Ok(id)
+    }
+
+    /// Answers a power-up WakeUp, gets the device into its config state and asks its device
+    /// id, product code and firmware.
+    fn enter_config_and_identify(
+        &mut self,
+        baud: Option<u32>,
+    ) -> Result<DeviceIdentity, DeviceError> {
+        // A device that just powered up sends WakeUp: answer it within 500 ms.
+        self.await_reply("WakeUp", Duration::from_millis(50), |m| {
+            matches!(m, Message::WakeUp)
+        })?;
+        self.enter_config(baud)?;
+        let device_id =
+            match self.request(&Message::ReqDid, 2, |m| matches!(m, Message::DeviceId(_)))? {
+                Message::DeviceId(id) => id,
+                _ => DeviceId(0),
+            };
+        let product_code = match self.request(&Message::ReqProductCode, 2, |m| {
+            matches!(m, Message::ProductCode(_))
+        })? {
+            Message::ProductCode(p) => p,
+            _ => String::new(),
+        };
+        let firmware = match self.request(&Message::ReqFwRev, 2, |m| {
+            matches!(m, Message::FirmwareRev(_))
+        })? {
+            Message::FirmwareRev(f) => f,
+            _ => FirmwareRev {
+                major: 0,
+                minor: 0,
+                revision: 0,
+                build: None,
+            },
+        };
+        Ok(DeviceIdentity {
+            device_id,
+            product_code,
+            firmware,
+            baud: self.baud,
         })
     }
 

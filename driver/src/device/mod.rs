@@ -3,19 +3,20 @@
 //! ([`output`]).
 
 pub mod control;
+pub mod doctor;
 pub mod output;
 pub mod port;
 
-pub use control::{Connection, DeviceInfo, SetupRequest};
+pub use control::{Connection, DeviceIdentity, DeviceInfo, SetupRequest};
 
-use crate::xbus::{ErrorCode, MessageError};
+use crate::xbus::{DeviceId, ErrorCode, MessageError};
 use thiserror::Error;
 
 /// What can go wrong talking to the device.
 #[derive(Debug, Error)]
 pub enum DeviceError {
     /// The serial port could not be opened or configured.
-    #[error("serial port {port}: {source}")]
+    #[error("serial port {port}: {source}{hint}", hint = serial_hint(source))]
     Serial {
         /// The port path.
         port: String,
@@ -88,6 +89,26 @@ pub enum DeviceError {
     /// A message could not be encoded (a bug, or an impossible configuration).
     #[error("encoding a message: {0}")]
     Encode(#[from] MessageError),
+    /// The device on the port is not the one asked for (`--device-id`).
+    #[error("the device on {port} is {found}, not {wanted}")]
+    OtherDevice {
+        /// The port path.
+        port: String,
+        /// The device id that answered.
+        found: DeviceId,
+        /// The device id asked for.
+        wanted: DeviceId,
+    },
+    /// None of the candidate ports has the device asked for.
+    #[error("no port of {candidates} has device {wanted}: {found}")]
+    DeviceNotFound {
+        /// The device id asked for.
+        wanted: DeviceId,
+        /// The ports tried, comma-separated.
+        candidates: String,
+        /// What each port had (device ids or errors), `; `-separated.
+        found: String,
+    },
     /// The configuration asks for no outputs.
     #[error("the output configuration is empty: list at least one of driver.outputs")]
     NoOutputs,
@@ -105,6 +126,27 @@ impl DeviceError {
                 | DeviceError::NoAnswer { .. }
                 | DeviceError::Timeout { .. }
                 | DeviceError::NoConfigState { .. }
+                | DeviceError::OtherDevice { .. }
+                | DeviceError::DeviceNotFound { .. }
         )
+    }
+}
+
+/// What to do about a port that would not open, for the errors a user can fix.
+fn serial_hint(e: &serialport::Error) -> &'static str {
+    match e.kind() {
+        serialport::ErrorKind::Io(std::io::ErrorKind::PermissionDenied) => {
+            "; you may not open it: add yourself to its group (usually `dialout`: sudo usermod \
+             -aG dialout $USER, then log out and in) or install packaging/udev/99-mti-shm.rules; \
+             `mti doctor` checks the set-up"
+        }
+        serialport::ErrorKind::NoDevice => {
+            "; another program holds the port (another mti-driver, ModemManager for ~20 s after \
+             plug-in, a terminal): `fuser PORT` names it; `mti doctor` checks the set-up"
+        }
+        serialport::ErrorKind::Io(std::io::ErrorKind::NotFound) => {
+            "; no such port: `mti-driver list-ports` lists them, `mti doctor` checks the set-up"
+        }
+        _ => "",
     }
 }

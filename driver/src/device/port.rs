@@ -77,19 +77,26 @@ pub fn list() -> Result<Vec<PortEntry>, DeviceError> {
         .collect())
 }
 
-/// Resolves `auto` to the first Xsens USB port; any other spec is a path, returned as is.
-pub fn resolve(spec: &str) -> Result<String, DeviceError> {
+/// The ports a spec names, in the order to try them: `auto` gives the Xsens USB ports (an
+/// error if there is none), a comma-separated list its paths, anything else the one path.
+pub fn candidates(spec: &str) -> Result<Vec<String>, DeviceError> {
     if spec != "auto" {
-        return Ok(spec.to_owned());
+        return Ok(spec
+            .split(',')
+            .map(str::trim)
+            .filter(|p| !p.is_empty())
+            .map(str::to_owned)
+            .collect());
     }
-    let ports = list()?;
-    let mut xsens = ports.into_iter().filter(PortEntry::is_xsens);
-    let first = xsens.next().ok_or(DeviceError::NoXsensPort)?;
-    let others: Vec<String> = xsens.map(|p| p.path).collect();
-    if !others.is_empty() {
-        tracing::warn!(chosen = %first.path, ?others, "several Xsens devices; using the first");
+    let xsens: Vec<String> = list()?
+        .into_iter()
+        .filter(PortEntry::is_xsens)
+        .map(|p| p.path)
+        .collect();
+    if xsens.is_empty() {
+        return Err(DeviceError::NoXsensPort);
     }
-    Ok(first.path)
+    Ok(xsens)
 }
 
 /// Opens `path` at `baud` (8N1, no flow control) with [`READ_TIMEOUT`], input discarded.

@@ -120,6 +120,8 @@ pub struct EmulatorConfig {
     pub log_sent: Option<PathBuf>,
     /// Ignore this many GoToConfig while measuring (to exercise the Reset fallback).
     pub ignore_goto_config: u32,
+    /// The device id to answer with (several emulated devices side by side).
+    pub device_id: crate::xbus::DeviceId,
     /// PacketCounter at power-up (to test wrapping soon).
     pub counter_start: u16,
     /// SampleTimeFine at power-up, ticks; `None`: from the seed.
@@ -769,6 +771,7 @@ pub fn run(cfg: EmulatorConfig, stop: &AtomicBool) -> Result<EmulatorStats, Emul
     };
     let mut dev = Mti10::new(cfg.rate_hz, cfg.baud, now);
     dev.ignore_goto_config = cfg.ignore_goto_config;
+    dev.device_id = cfg.device_id;
     let sim = Simulator::new(&SimConfig {
         rate_hz: f64::from(dev.packet_rate().unwrap_or(100)),
         seed: cfg.seed,

@@ -15,6 +15,7 @@
 //! visible to consumers as a PacketCounter jump between consecutive `seq`s, and in
 //! `lost_frames` (logged at each resume and when the source stops).
 
+use super::burst::BurstDetector;
 use super::clock::{ClockMapper, Unwrapper};
 use super::sim::sleep_until;
 use super::{Source, SourceSample};
@@ -139,12 +140,15 @@ impl Counters {
 /// The serial device as a [`Source`].
 pub struct SerialSource {
     settings: SerialSettings,
+    /// The candidate port the connection is on.
+    port_in_use: Option<String>,
     conn: Option<Connection>,
     info: Option<DeviceInfo>,
     last_baud: Option<u32>,
     pending: VecDeque<SourceSample>,
     counters: Counters,
     clock: ClockMapper,
+    bursts: BurstDetector,
     scratch: MtData2,
     stats: SerialStats,
     closed: DecoderStats,
@@ -162,26 +166,41 @@ fn add(a: DecoderStats, b: DecoderStats) -> DecoderStats {
     }
 }
 
+/// How long the first connection looks for the device asked for among several ports.
+const FIND_DEVICE_FOR: Duration = Duration::from_secs(3);
+
 impl SerialSource {
     /// Connects to the device now: a failure here (no port, no answer, a device error) is
     /// returned; later outages are retried.
     pub fn connect(settings: SerialSettings) -> Result<Self, DeviceError> {
         let mut s = Self {
             settings,
+            port_in_use: None,
             conn: None,
             info: None,
             last_baud: None,
             pending: VecDeque::new(),
             counters: Counters::default(),
             clock: ClockMapper::new(),
+            bursts: BurstDetector::new(),
             scratch: MtData2::default(),
             stats: SerialStats::default(),
             closed: DecoderStats::default(),
             lost_at_drop: None,
             last_status: Instant::now(),
         };
-        s.try_connect()?;
-        Ok(s)
+        // Another driver may be asking one of the candidates who it is right now (the port is
+        // then busy): a device that is not found among several ports is looked for again a
+        // few times before giving up.
+        let deadline = Instant::now() + FIND_DEVICE_FOR;
+        loop {
+            match s.try_connect() {
+                Err(DeviceError::DeviceNotFound { .. }) if Instant::now() < deadline => {
+                    std::thread::sleep(BACKOFF_MIN);
+                }
+                r => return r.map(|()| s),
+            }
+        }
     }
 
     /// What the device reported at the last handshake.
@@ -206,12 +225,52 @@ impl SerialSource {
     }
 
     fn try_connect(&mut self) -> Result<(), DeviceError> {
-        let path = port::resolve(&self.settings.port)?;
+        let candidates = port::candidates(&self.settings.port)?;
+        let wanted = self.settings.request.device_id;
+        let mut found = Vec::new();
+        let mut last = None;
+        for path in &candidates {
+            match self.connect_to(path) {
+                Ok(()) => {
+                    if wanted.is_none() && candidates.len() > 1 {
+                        tracing::info!(
+                            chosen = %path,
+                            candidates = %candidates.join(","),
+                            "several candidate ports; using the first that answers (give \
+                             --device-id to choose)"
+                        );
+                    }
+                    return Ok(());
+                }
+                Err(e) if candidates.len() > 1 => {
+                    tracing::debug!(port = %path, error = %e, "candidate port not taken");
+                    found.push(match &e {
+                        DeviceError::OtherDevice { found, .. } => format!("{path}: {found}"),
+                        e => format!("{path}: {e}"),
+                    });
+                    last = Some(e);
+                }
+                Err(e) => return Err(e),
+            }
+        }
+        match (wanted, last) {
+            (Some(wanted), _) => Err(DeviceError::DeviceNotFound {
+                wanted,
+                candidates: candidates.join(", "),
+                found: found.join("; "),
+            }),
+            (None, Some(e)) => Err(e),
+            (None, None) => Err(DeviceError::NoXsensPort),
+        }
+    }
+
+    /// Opens `path` and runs the handshake; the connection is kept if it succeeds.
+    fn connect_to(&mut self, path: &str) -> Result<(), DeviceError> {
         let baud = self
             .last_baud
             .or(self.settings.request.baud)
             .unwrap_or(port::PROBE_BAUDS[0]);
-        let mut conn = Connection::open(&path, baud)?;
+        let mut conn = Connection::open(path, baud)?;
         let info = conn.setup(&self.settings.request)?;
         tracing::info!(
             port = %path,
@@ -220,6 +279,7 @@ impl SerialSource {
             "measuring"
         );
         self.last_baud = Some(info.baud);
+        self.port_in_use = Some(path.to_owned());
         self.info = Some(info);
         self.conn = Some(conn);
         Ok(())
@@ -357,6 +417,25 @@ impl SerialSource {
             elapsed = before.map(|b| ticks.saturating_sub(b));
             raw.sample_time_fine = ticks;
             raw.present |= present::SAMPLE_TIME_FINE;
+            if r {
+                self.bursts.reset_window();
+            }
+            if let Some(ms) = self.bursts.on_sample(recv_ns, ticks * 100_000) {
+                let port = self.port_in_use.as_deref().unwrap_or(&self.settings.port);
+                let tty = std::path::Path::new(port)
+                    .canonicalize()
+                    .ok()
+                    .and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+                    .unwrap_or_else(|| "ttyUSB0".to_owned());
+                tracing::warn!(
+                    port = %port,
+                    burst_period_ms = format!("{ms:.1}"),
+                    "samples arrive in bursts every {ms:.1} ms: a USB-serial converter's latency \
+                     timer; the stamps are corrected, but consumers see the bursts. Set it to 1 \
+                     ms: echo 1 | sudo tee /sys/bus/usb-serial/devices/{tty}/latency_timer (or \
+                     install packaging/udev/99-mti-shm.rules, which does it at every plug-in)"
+                );
+            }
             raw.stamp_ns = self
                 .clock
                 .map(ticks * 100_000, recv_ns.saturating_sub(wire_ns));
@@ -419,13 +498,17 @@ impl SerialSource {
 impl Source for SerialSource {
     fn metadata(&self) -> std::collections::BTreeMap<String, String> {
         let mut m = std::collections::BTreeMap::new();
-        m.insert("port".to_owned(), self.settings.port.clone());
+        let port = self.port_in_use.as_ref().unwrap_or(&self.settings.port);
+        m.insert("port".to_owned(), port.clone());
         if let Some(info) = &self.info {
             m.insert("device_id".to_owned(), info.device_id.to_string());
             m.insert("product_code".to_owned(), info.product_code.clone());
             m.insert("firmware".to_owned(), info.firmware.to_string());
             m.insert("baud".to_owned(), info.baud.to_string());
             m.insert("rate_hz".to_owned(), info.packet_rate_hz.to_string());
+        }
+        if let Some(ms) = self.bursts.period_ms() {
+            m.insert("burst_period_ms".to_owned(), format!("{ms:.1}"));
         }
         m
     }
