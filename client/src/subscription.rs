@@ -98,6 +98,8 @@ impl ImuSample for FilteredImuSample {
                 (p::TEMPERATURE, "temperature", &[self.temperature]),
                 (p::INERTIAL, "alpha", &self.alpha),
                 (p::INERTIAL, "r_hat", &self.r_hat),
+                (p::INERTIAL, "noise_std", &self.noise_std),
+                (p::INERTIAL, "smoothing_tau_s", &self.smoothing_tau_s),
             ],
         )
     }

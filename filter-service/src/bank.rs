@@ -66,6 +66,8 @@ impl FilterBank {
                 acc: raw.acc,
                 alpha: [1.0; 6],
                 r_hat: [0.0; 6],
+                noise_std: [0.0; 6],
+                smoothing_tau_s: [0.0; 6],
                 flags: 0,
             };
             return self.output(raw, flags);
@@ -138,6 +140,8 @@ impl FilterBank {
             acc: finite(&raw.acc),
             alpha: [1.0; 6],
             r_hat: [0.0; 6],
+            noise_std: [0.0; 6],
+            smoothing_tau_s: [0.0; 6],
             flags: if raw.gyr.iter().chain(&raw.acc).all(|v| v.is_finite()) {
                 0
             } else {
@@ -164,6 +168,8 @@ impl FilterBank {
             temperature: raw.temperature,
             alpha: self.out.alpha,
             r_hat: self.out.r_hat,
+            noise_std: self.out.noise_std,
+            smoothing_tau_s: self.out.smoothing_tau_s,
         }
     }
 }
@@ -217,6 +223,28 @@ mod tests {
             }
         );
         assert_eq!(e.algorithm, Algorithm::None.code());
+    }
+
+    #[test]
+    fn filtered_samples_carry_what_the_filter_learned() {
+        let mut bank = FilterBank::new(FilterConfig::default());
+        let mut last = bank.process(&raw(1, 0, 0.0));
+        assert_eq!(
+            last.smoothing_tau_s, [0.0; 6],
+            "first sample is the measurement"
+        );
+        for seq in 1..200 {
+            last = bank.process(&raw(1, seq, 1e-3 * (seq % 3) as f64));
+        }
+        for k in 0..6 {
+            assert!(last.noise_std[k] > 0.0, "σ̂[{k}] = {}", last.noise_std[k]);
+            // 100 Hz: a smoother at rest holds many samples.
+            assert!(
+                last.smoothing_tau_s[k] > 0.01,
+                "τ[{k}] = {}",
+                last.smoothing_tau_s[k]
+            );
+        }
     }
 
     #[test]

@@ -45,9 +45,10 @@ pub struct RawImuSample {
 
 /// One filtered sample, published by the filter service for every raw sample it processed.
 /// Units as in [`RawImuSample`]; `alpha` is dimensionless, `r_hat` is in (rad/s)² for the gyro
-/// axes and (m/s²)² for the accelerometer axes.
+/// axes and (m/s²)² for the accelerometer axes, `noise_std` in rad/s and m/s², `smoothing_tau_s`
+/// in seconds.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
-#[type_name("mti.FilteredImuSample.v1")]
+#[type_name("mti.FilteredImuSample.v2")]
 #[repr(C)]
 pub struct FilteredImuSample {
     /// `seq` of the raw sample this one came from.
@@ -85,11 +86,19 @@ pub struct FilteredImuSample {
     pub alpha: [f64; 6],
     /// Measurement-noise estimate R̂ per axis (gyr x, y, z, acc x, y, z).
     pub r_hat: [f64; 6],
+    /// The measurement noise the filter learned from the data, as a standard deviation per
+    /// axis (gyr x, y, z in rad/s, acc x, y, z in m/s²); 0 for `none`.
+    pub noise_std: [f64; 6],
+    /// Effective smoothing time constant per axis, s: ΔT·(1 − K)/K with K the gain from
+    /// measurement to output of the last update, i.e. the time constant (and the lag behind
+    /// a ramp) of the first-order smoother y ← y + K(z − y) with that gain; 0 when the output
+    /// is the measurement.
+    pub smoothing_tau_s: [f64; 6],
 }
 
 impl FilteredImuSample {
     /// The fields DESIGN.md requires of a filtered sample, as they appear in JSON.
-    pub const DESIGN_FIELDS: [&'static str; 14] = [
+    pub const DESIGN_FIELDS: [&'static str; 16] = [
         "seq",
         "session",
         "stamp_ns",
@@ -104,6 +113,8 @@ impl FilteredImuSample {
         "temperature",
         "alpha",
         "r_hat",
+        "noise_std",
+        "smoothing_tau_s",
     ];
 }
 
@@ -116,10 +127,18 @@ mod tests {
     fn layouts_have_no_padding() {
         // 7 × u64 + 2 × u32 + 14 × f64
         assert_eq!(std::mem::size_of::<RawImuSample>(), 7 * 8 + 2 * 4 + 14 * 8);
-        // 6 × u64 + 4 × u32 + 22 × f64
+        // 6 × u64 + 4 × u32 + 34 × f64
         assert_eq!(
             std::mem::size_of::<FilteredImuSample>(),
+            6 * 8 + 4 * 4 + 34 * 8
+        );
+        assert_eq!(
+            std::mem::offset_of!(FilteredImuSample, noise_std),
             6 * 8 + 4 * 4 + 22 * 8
+        );
+        assert_eq!(
+            std::mem::offset_of!(FilteredImuSample, smoothing_tau_s),
+            6 * 8 + 4 * 4 + 28 * 8
         );
         assert_eq!(std::mem::align_of::<RawImuSample>(), 8);
     }
@@ -130,7 +149,7 @@ mod tests {
         let (raw, filtered) =
             unsafe { (RawImuSample::type_name(), FilteredImuSample::type_name()) };
         assert_eq!(raw, "mti.RawImuSample.v1");
-        assert_eq!(filtered, "mti.FilteredImuSample.v1");
+        assert_eq!(filtered, "mti.FilteredImuSample.v2");
     }
 
     #[test]

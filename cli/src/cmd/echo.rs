@@ -47,9 +47,31 @@ fn echo_topic(common: &Common, args: &EchoArgs) -> Result<()> {
             )
         }),
         Topic::Filtered => echo::<FilteredImuSample>(common, args, |s| {
+            let (sd, tau) = (&s.noise_std, &s.smoothing_tau_s);
             format!(
-                "filtered seq {} acc [{:+.4} {:+.4} {:+.4}] m/s² gyr [{:+.5} {:+.5} {:+.5}] rad/s flags {:#x}",
-                s.seq, s.acc[0], s.acc[1], s.acc[2], s.gyr[0], s.gyr[1], s.gyr[2], s.flags
+                "filtered seq {} acc [{:+.4} {:+.4} {:+.4}] m/s² gyr [{:+.5} {:+.5} {:+.5}] rad/s flags {:#x} \
+                 σ̂ gyr [{:.2e} {:.2e} {:.2e}] rad/s acc [{:.2e} {:.2e} {:.2e}] m/s² \
+                 τ gyr [{:.3} {:.3} {:.3}] acc [{:.3} {:.3} {:.3}] s",
+                s.seq,
+                s.acc[0],
+                s.acc[1],
+                s.acc[2],
+                s.gyr[0],
+                s.gyr[1],
+                s.gyr[2],
+                s.flags,
+                sd[0],
+                sd[1],
+                sd[2],
+                sd[3],
+                sd[4],
+                sd[5],
+                tau[0],
+                tau[1],
+                tau[2],
+                tau[3],
+                tau[4],
+                tau[5]
             )
         }),
     }

@@ -41,6 +41,9 @@ pub(crate) struct Axis {
     pub v2_mean: f64,
     /// Running mean of the predicted innovation variance c for the same, u².
     pub c_mean: f64,
+    /// Gain H K from measurement to output of the last update (1 before any: the output is
+    /// the measurement), dimensionless.
+    pub gain: f64,
 }
 
 impl Axis {
@@ -58,6 +61,7 @@ impl Axis {
         alpha: 1.0,
         v2_mean: 0.0,
         c_mean: 0.0,
+        gain: 1.0,
     };
 
     /// A fresh axis at state `x0` with covariance p0·I and the prior noise figures.
@@ -75,6 +79,7 @@ impl Axis {
             alpha: 1.0,
             v2_mean: r0,
             c_mean: r0,
+            gain: 1.0,
         }
     }
 
@@ -179,6 +184,7 @@ impl Axis {
         self.x[0] += kv[0];
         self.x[1] += kv[1];
         self.alpha = alpha;
+        self.gain = k0 + k1;
         kv
     }
 

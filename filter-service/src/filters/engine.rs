@@ -127,7 +127,7 @@ impl Core {
                     out.flags |= fl::NONFINITE_INPUT;
                     Axis::EMPTY
                 };
-                write_axis(&self.axes[k], p, k, zi, out);
+                write_axis(&self.axes[k], p, k, zi, self.period_s, out);
             }
         }
     }
@@ -279,7 +279,7 @@ impl Core {
                     Axis::EMPTY
                 };
             }
-            write_axis(ax, &params[t], i, z[i], out);
+            write_axis(ax, &params[t], i, z[i], dt, out);
         }
         out.flags = flags;
     }
@@ -358,9 +358,10 @@ fn start_axis(p: &TriadResolved, z: f64) -> Axis {
     ax
 }
 
-/// Writes axis `k`'s output: y = H x̂, or the raw value `z` while the axis holds no state.
+/// Writes axis `k`'s output: y = H x̂, or the raw value `z` while the axis holds no state;
+/// with it what the axis learned (σ̂, and the smoothing time constant at step `dt_s`).
 #[inline]
-fn write_axis(a: &Axis, p: &TriadResolved, k: usize, z: f64, out: &mut StepOutput) {
+fn write_axis(a: &Axis, p: &TriadResolved, k: usize, z: f64, dt_s: f64, out: &mut StepOutput) {
     let y = if a.live { a.output() } else { z };
     if k < 3 {
         out.gyr[k] = y;
@@ -369,6 +370,12 @@ fn write_axis(a: &Axis, p: &TriadResolved, k: usize, z: f64, out: &mut StepOutpu
     }
     out.alpha[k] = a.alpha;
     out.r_hat[k] = if a.live { a.r } else { p.r0 };
+    out.noise_std[k] = out.r_hat[k].sqrt();
+    out.smoothing_tau_s[k] = if a.live && a.gain > 0.0 && a.gain < 1.0 {
+        dt_s * (1.0 - a.gain) / a.gain
+    } else {
+        0.0
+    };
 }
 
 /// Steps 3–4 from ‖v‖² = `vv` and tr C_v = `cc`: (α, t ≤ c1). Compares t² with c0², c1²

@@ -47,6 +47,12 @@ pub struct StepOutput {
     pub alpha: [f64; 6],
     /// Measurement-noise estimate R̂ per axis, (rad/s)² for gyr, (m/s²)² for acc.
     pub r_hat: [f64; 6],
+    /// Measurement noise learned from the data, standard deviation per axis, rad/s or m/s²
+    /// (0 for `none`).
+    pub noise_std: [f64; 6],
+    /// Effective smoothing time constant per axis, s: ΔT·(1 − K)/K for the last update's
+    /// gain K from measurement to output (0 when the output is the measurement).
+    pub smoothing_tau_s: [f64; 6],
     /// Bits of [`mti_schemas::flags::filter`] for what happened in this step.
     pub flags: u32,
 }

@@ -18,6 +18,8 @@ impl ImuFilter for Passthrough {
             acc: *acc,
             alpha: [1.0; 6],
             r_hat: [0.0; 6],
+            noise_std: [0.0; 6],
+            smoothing_tau_s: [0.0; 6],
             flags: 0,
         };
     }
