@@ -6,6 +6,7 @@
 
 pub mod noise;
 pub mod profile;
+pub mod suite;
 
 pub use noise::{NoiseConfig, TriadNoise};
 pub use profile::{Profile, Truth};

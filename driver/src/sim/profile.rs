@@ -36,6 +36,34 @@ pub enum Profile {
     Drone,
     /// Cycles of 10 min: rest, manoeuvres, rest, slow cruise (2.5 min each).
     Mixed,
+    /// Suite: multirotor hover with slow corrections and rotor vibration.
+    Hover,
+    /// Suite: aggressive multirotor flight with rotor vibration.
+    Aggressive,
+    /// Suite: pedestrian gait, handheld.
+    Gait,
+    /// Suite: ground vehicle (turns, speed changes, road vibration).
+    Vehicle,
+    /// Suite: gimbal / pan–tilt sweeps at constant rates with ramps.
+    Gimbal,
+    /// Suite: sharp rate steps.
+    Steps,
+}
+
+impl Profile {
+    /// The suite class of a suite profile (`None` for static, drone, mixed).
+    fn suite_class(self) -> Option<super::suite::Class> {
+        use super::suite::Class;
+        Some(match self {
+            Profile::Hover => Class::Hover,
+            Profile::Aggressive => Class::Aggressive,
+            Profile::Gait => Class::Gait,
+            Profile::Vehicle => Class::Vehicle,
+            Profile::Gimbal => Class::Gimbal,
+            Profile::Steps => Class::Steps,
+            Profile::Static | Profile::Drone | Profile::Mixed => return None,
+        })
+    }
 }
 
 impl std::str::FromStr for Profile {
@@ -46,8 +74,14 @@ impl std::str::FromStr for Profile {
             "static" => Ok(Profile::Static),
             "drone" | "dynamic" => Ok(Profile::Drone),
             "mixed" => Ok(Profile::Mixed),
+            "hover" => Ok(Profile::Hover),
+            "aggressive" => Ok(Profile::Aggressive),
+            "gait" => Ok(Profile::Gait),
+            "vehicle" => Ok(Profile::Vehicle),
+            "gimbal" => Ok(Profile::Gimbal),
+            "steps" => Ok(Profile::Steps),
             other => Err(format!(
-                "unknown profile `{other}`: expected static, drone or mixed"
+                "unknown profile `{other}`: expected static, drone, mixed, hover, aggressive, gait, vehicle, gimbal or steps"
             )),
         }
     }
@@ -94,6 +128,8 @@ pub struct Motion {
     lateral: [f64; 2],
     targets: Targets,
     segment_end_s: f64,
+    /// The suite's motion, for the suite profiles.
+    suite: Option<super::suite::SuiteMotion>,
 }
 
 const ATTITUDE_TAU_S: f64 = 0.25;
@@ -103,7 +139,11 @@ const FORCE_TAU_S: f64 = 0.4;
 impl Motion {
     /// Starts a profile sampled at `rate_hz`.
     pub fn new(profile: Profile, rate_hz: f64, rng: ChaCha8Rng) -> Self {
+        let suite = profile
+            .suite_class()
+            .map(|c| super::suite::SuiteMotion::new(c, rate_hz, rng.clone()));
         Self {
+            suite,
             profile,
             dt: 1.0 / rate_hz,
             rng,
@@ -159,6 +199,12 @@ impl Motion {
                     self.segment_end_s = t_s + self.rng.random_range(2.0..6.0);
                 }
             }
+            Profile::Hover
+            | Profile::Aggressive
+            | Profile::Gait
+            | Profile::Vehicle
+            | Profile::Gimbal
+            | Profile::Steps => {}
             Profile::Mixed => {
                 let phase = (t_s % MIXED_CYCLE_S) / MIXED_CYCLE_S;
                 if phase < 0.25 || (0.5..0.75).contains(&phase) {
@@ -178,6 +224,9 @@ impl Motion {
 
     /// The truth at device time `t_s`, then advances the state by one sample.
     pub fn step(&mut self, t_s: f64) -> Truth {
+        if let Some(s) = self.suite.as_mut() {
+            return s.step(t_s);
+        }
         self.update_targets(t_s);
         let tg = self.targets;
         let roll_rate = (tg.roll - self.roll) / ATTITUDE_TAU_S;
