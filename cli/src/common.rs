@@ -3,7 +3,7 @@
 use anyhow::{Context, Result};
 use clap::Args;
 use mti_client::Client;
-use mti_schemas::config::{ClientConfig, ConfigFile, TransportConfig};
+use mti_config::{ClientConfig, ConfigFile, TransportConfig};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};

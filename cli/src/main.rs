@@ -44,11 +44,11 @@ enum Command {
 }
 
 fn main() -> std::process::ExitCode {
-    let cli: Cli = match mti_schemas::logging::parse_cli("mti") {
+    let cli: Cli = match mti_logging::parse_cli("mti") {
         Ok(cli) => cli,
         Err(status) => return status,
     };
-    mti_schemas::logging::init(cli.common.verbosity());
+    mti_logging::init(cli.common.verbosity());
     let result = match cli.command {
         Command::Up(a) => cmd::up::run(&cli.common, a),
         Command::Echo(a) => cmd::echo::run(&cli.common, a),
@@ -60,5 +60,5 @@ fn main() -> std::process::ExitCode {
         Command::Soak(a) => soak::run(&cli.common, a),
         Command::BenchRole(a) => bench::roles::run(&cli.common, a),
     };
-    mti_schemas::logging::exit_code("mti", result)
+    mti_logging::exit_code("mti", result)
 }

@@ -7,8 +7,8 @@ use mti_driver::sim::{NoiseConfig, Profile, SimConfig, Simulator};
 use mti_filter::allan::bounds::k_sd_ln_bound;
 use mti_filter::bank::FilterBank;
 use mti_filter::config::FilterConfig;
+use mti_recording::{ImuCovariance, Recorder};
 use mti_schemas::flags::present;
-use mti_schemas::recording::{ImuCovariance, Recorder};
 use mti_schemas::{Algorithm, RawImuSample};
 use serde_json::Value;
 use std::collections::BTreeMap;
@@ -461,7 +461,7 @@ fn emitted_vs_defaults(scale: f64, seed: u64, duration_s: f64) -> ((f64, f64), (
     ]));
     let _ = std::fs::remove_file(&rec);
     let text = std::fs::read_to_string(&cfg).expect("emitted file");
-    let file = mti_schemas::config::ConfigFile::parse(&text, &cfg).expect("parses as config");
+    let file = mti_config::ConfigFile::parse(&text, &cfg).expect("parses as config");
     let fc: FilterConfig = file.section("filter").expect("a [filter] section");
     fc.validate(&cfg.display().to_string())
         .expect("valid filter config");

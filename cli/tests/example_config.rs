@@ -1,9 +1,9 @@
 //! The example `mti.toml` at the repository root lists the defaults: it must parse strictly
 //! and every section must equal the built-in defaults.
 
+use mti_config::{ClientConfig, ConfigFile, TransportConfig};
 use mti_driver::config::DriverConfig;
 use mti_filter::config::FilterConfig;
-use mti_schemas::config::{ClientConfig, ConfigFile, TransportConfig};
 use std::path::Path;
 
 #[test]

@@ -6,7 +6,7 @@
 
 use ahrs::{Ahrs, Madgwick};
 use mti_client::Client;
-use mti_schemas::config::{ConfigFile, TransportConfig};
+use mti_config::{ConfigFile, TransportConfig};
 use nalgebra::Vector3;
 use std::time::Duration;
 

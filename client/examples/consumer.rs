@@ -3,7 +3,7 @@
 //! `cargo run --example consumer -p mti-client -- [CONFIG.toml]` while `mti up` runs.
 
 use mti_client::Client;
-use mti_schemas::config::{ConfigFile, TransportConfig};
+use mti_config::{ConfigFile, TransportConfig};
 
 fn main() -> anyhow::Result<()> {
     let path = std::env::args().nth(1).map(std::path::PathBuf::from);

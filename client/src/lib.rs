@@ -42,10 +42,8 @@ pub use wait::{Waitable, wait_any};
 use iceoryx2::prelude::Node;
 use mti_schemas::config::{ClientConfig, TransportConfig};
 use mti_schemas::names::validate_device;
-use mti_schemas::transport::{
-    DeviceInfoSubscriber, Ipc, TransportError, create_node, iceoryx_config,
-};
 use mti_schemas::{FilteredImuSample, RawImuSample};
+use mti_transport::{DeviceInfoSubscriber, Ipc, TransportError, create_node, iceoryx_config};
 use thiserror::Error;
 
 /// Why a client operation failed.

@@ -8,11 +8,11 @@ use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
 use mti_schemas::config::ClientConfig;
 use mti_schemas::names::Topic;
-use mti_schemas::transport::{
+use mti_schemas::{FilteredImuSample, RawImuSample};
+use mti_transport::{
     EVENT_PUBLISHER_DEAD, EVENT_PUBLISHER_DOWN, EVENT_PUBLISHER_UP, EVENT_SAMPLE, Ipc,
     TopicServices, TransportError, open_topic,
 };
-use mti_schemas::{FilteredImuSample, RawImuSample};
 use std::fmt::Debug;
 use std::ops::Deref;
 use std::time::{Duration, Instant};

@@ -4,7 +4,7 @@ use crate::ClientError;
 use crate::subscription::{ImuSample, Subscription};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
-use mti_schemas::transport::{Ipc, TransportError};
+use mti_transport::{Ipc, TransportError};
 use std::time::Duration;
 
 /// Something [`wait_any`] can wait on.

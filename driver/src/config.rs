@@ -227,7 +227,7 @@ impl DriverOverrides {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mti_schemas::config::ConfigFile;
+    use mti_config::ConfigFile;
     use std::path::Path;
 
     #[test]

@@ -2,6 +2,7 @@
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
+use mti_config::{ConfigFile, TransportConfig};
 use mti_driver::config::{DriverConfig, DriverOverrides, SourceKind};
 use mti_driver::device::SetupRequest;
 use mti_driver::publisher::RawPublisher;
@@ -10,12 +11,11 @@ use mti_driver::source::Source;
 use mti_driver::source::replay::{ReplaySource, Speed};
 use mti_driver::source::serial::{SerialSettings, SerialSource};
 use mti_driver::source::sim::SimSource;
+use mti_recording::{ImuCovariance, ImuTruth, Recorder};
 use mti_schemas::RawImuSample;
-use mti_schemas::config::{ConfigFile, TransportConfig};
 use mti_schemas::device_info::DeviceInfo;
 use mti_schemas::names::validate_device;
-use mti_schemas::recording::{ImuCovariance, ImuTruth, Recorder};
-use mti_schemas::transport::{Delivery, DeviceInfoPublisher, create_node, iceoryx_config};
+use mti_transport::{Delivery, DeviceInfoPublisher, create_node, iceoryx_config};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -167,12 +167,12 @@ struct EmulateArgs {
 }
 
 fn main() -> std::process::ExitCode {
-    let cli: Cli = match mti_schemas::logging::parse_cli("mti-driver") {
+    let cli: Cli = match mti_logging::parse_cli("mti-driver") {
         Ok(cli) => cli,
         Err(status) => return status,
     };
-    mti_schemas::logging::init(cli.verbose as i8 - cli.quiet as i8);
-    mti_schemas::logging::exit_code("mti-driver", run(cli))
+    mti_logging::init(cli.verbose as i8 - cli.quiet as i8);
+    mti_logging::exit_code("mti-driver", run(cli))
 }
 
 fn load(cli: &Cli) -> Result<(DriverConfig, TransportConfig)> {

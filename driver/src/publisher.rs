@@ -5,7 +5,7 @@ use iceoryx2::prelude::Node;
 use mti_schemas::RawImuSample;
 use mti_schemas::names::Topic;
 use mti_schemas::time::monotonic_ns;
-use mti_schemas::transport::{Delivery, Ipc, TopicPublisher, TransportError};
+use mti_transport::{Delivery, Ipc, TopicPublisher, TransportError};
 
 /// Publishes `mti/<device>/raw`.
 pub struct RawPublisher {

@@ -2,12 +2,12 @@
 
 use anyhow::{Context, Result};
 use clap::Parser;
+use mti_config::{ClientConfig, ConfigFile, TransportConfig};
 use mti_filter::config::FilterConfig;
 use mti_filter::service::FilterService;
 use mti_schemas::Algorithm;
-use mti_schemas::config::{ClientConfig, ConfigFile, TransportConfig};
 use mti_schemas::names::validate_device;
-use mti_schemas::transport::{Delivery, create_node, iceoryx_config};
+use mti_transport::{Delivery, create_node, iceoryx_config};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -60,12 +60,12 @@ enum Command {
 }
 
 fn main() -> std::process::ExitCode {
-    let cli: Cli = match mti_schemas::logging::parse_cli("mti-filter") {
+    let cli: Cli = match mti_logging::parse_cli("mti-filter") {
         Ok(cli) => cli,
         Err(status) => return status,
     };
-    mti_schemas::logging::init(cli.verbose as i8 - cli.quiet as i8);
-    mti_schemas::logging::exit_code("mti-filter", run(cli))
+    mti_logging::init(cli.verbose as i8 - cli.quiet as i8);
+    mti_logging::exit_code("mti-filter", run(cli))
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -127,7 +127,7 @@ fn offline(
     salvage: bool,
 ) -> Result<()> {
     use mti_filter::bank::FilterBank;
-    use mti_schemas::recording::{ImuCovariance, Recorder, read, read_salvage};
+    use mti_recording::{ImuCovariance, Recorder, read, read_salvage};
     let rec = if salvage {
         let (rec, complete) =
             read_salvage(input, None).with_context(|| format!("salvaging {}", input.display()))?;

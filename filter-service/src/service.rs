@@ -15,8 +15,8 @@ use crate::config::FilterConfig;
 use iceoryx2::prelude::*;
 use mti_schemas::names::Topic;
 use mti_schemas::time::monotonic_ns;
-use mti_schemas::transport::{Delivery, Ipc, TopicPublisher, TransportError, open_topic};
 use mti_schemas::{FilteredImuSample, RawImuSample};
+use mti_transport::{Delivery, Ipc, TopicPublisher, TransportError, open_topic};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use thiserror::Error;
@@ -76,7 +76,7 @@ struct SamplePath {
     publisher: TopicPublisher<FilteredImuSample>,
     bank: FilterBank,
     published: u64,
-    raw: mti_schemas::transport::TopicServices<RawImuSample>,
+    raw: mti_transport::TopicServices<RawImuSample>,
 }
 
 impl FilterService {

@@ -1,5 +1,7 @@
-//! Logging setup shared by every binary: `tracing` to stderr, filtered by `RUST_LOG` or by
-//! the `-v`/`-q` count, with iceoryx2's own log routed into the same subscriber.
+//! The process side shared by every binary (never linked by a library a client uses): [`init`]
+//! sets up `tracing` to stderr, filtered by `RUST_LOG` or by the `-v`/`-q` count, with
+//! iceoryx2's own log routed into the same subscriber; [`parse_cli`], [`usage_error`] and
+//! [`exit_code`] turn command lines and results into one-line errors and exit statuses.
 
 use tracing_subscriber::EnvFilter;
 
@@ -56,7 +58,6 @@ pub fn exit_code<E: AsRef<dyn std::error::Error + Send + Sync + 'static>>(
 /// Parses the process's command line as `T` for the binary `program`. Help and version
 /// requests (and the help shown when no command is given) are printed by clap, which exits;
 /// a refused command line is reported by [`usage_error`] and its status returned as `Err`.
-#[cfg(feature = "cli")]
 pub fn parse_cli<T: clap::Parser>(program: &str) -> Result<T, std::process::ExitCode> {
     match T::try_parse() {
         Ok(cli) => Ok(cli),

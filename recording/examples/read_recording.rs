@@ -1,4 +1,4 @@
-//! Times reading a recording: `cargo run --release -p mti-schemas --example read_recording FILE.mcap`.
+//! Times reading a recording: `cargo run --release -p mti-recording --example read_recording FILE.mcap`.
 //! Prints the seconds `read_raw` and `read` took and the samples they returned.
 
 use std::time::Instant;
@@ -9,14 +9,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .ok_or("usage: read_recording FILE.mcap")?;
     let path = std::path::Path::new(&path);
     let t = Instant::now();
-    let raw = mti_schemas::recording::read_raw(path, None)?;
+    let raw = mti_recording::read_raw(path, None)?;
     println!(
         "read_raw: {} raw in {:.3} s",
         raw.len(),
         t.elapsed().as_secs_f64()
     );
     let t = Instant::now();
-    let all = mti_schemas::recording::read(path, None)?;
+    let all = mti_recording::read(path, None)?;
     println!(
         "read: {} raw, {} filtered, {} truth in {:.3} s",
         all.raw.len(),

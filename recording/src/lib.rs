@@ -5,9 +5,9 @@
 //! `log_time` is the wall clock at recording, `publish_time` the sample's `stamp_ns` mapped to
 //! the wall clock, `sequence` the low 32 bits of `seq`.
 
-use crate::names::mcap_topic;
-use crate::time::{monotonic_ns, wall_ns};
-use crate::{FilteredImuSample, RawImuSample};
+use mti_schemas::names::mcap_topic;
+use mti_schemas::time::{monotonic_ns, wall_ns};
+use mti_schemas::{FilteredImuSample, RawImuSample};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -23,11 +23,11 @@ pub use reader::{RawStream, Recording, read, read_raw, read_salvage, stream_raw}
 pub const METADATA_NAME: &str = "mti-shm";
 
 /// JSON Schema of `mti.RawImuSample`.
-pub const RAW_SCHEMA: &str = include_str!("../../jsonschema/RawImuSample.json");
+pub const RAW_SCHEMA: &str = include_str!("../jsonschema/RawImuSample.json");
 /// JSON Schema of `mti.FilteredImuSample`.
-pub const FILTERED_SCHEMA: &str = include_str!("../../jsonschema/FilteredImuSample.json");
+pub const FILTERED_SCHEMA: &str = include_str!("../jsonschema/FilteredImuSample.json");
 /// JSON Schema of `mti.ImuTruth`.
-pub const TRUTH_SCHEMA: &str = include_str!("../../jsonschema/ImuTruth.json");
+pub const TRUTH_SCHEMA: &str = include_str!("../jsonschema/ImuTruth.json");
 
 /// `sensor_msgs/msg/Imu` with its dependencies, in the `ros2msg` schema encoding.
 pub const IMU_MSG: &str = "\
@@ -189,7 +189,7 @@ pub fn imu_cdr(
         out.push(0);
     }
     let f = |out: &mut Vec<u8>, v: f64| out.extend_from_slice(&v.to_le_bytes());
-    let has_quat = s.present & crate::flags::present::QUAT != 0;
+    let has_quat = s.present & mti_schemas::flags::present::QUAT != 0;
     let [w, x, y, z] = if has_quat {
         s.quat
     } else {
@@ -460,7 +460,7 @@ mod tests {
             seq: k,
             session: 7,
             stamp_ns: 1_000_000_000 + k * 10_000_000,
-            present: crate::flags::present::INERTIAL,
+            present: mti_schemas::flags::present::INERTIAL,
             acc: [0.1 * k as f64, -0.2, 9.81],
             gyr: [0.01, 0.02 * k as f64, -0.03],
             ..Default::default()

@@ -7,8 +7,8 @@
 //! linearly, which is also how a cut file is salvaged.
 
 use super::{ImuTruth, METADATA_NAME, RecordingError};
-use crate::{FilteredImuSample, RawImuSample};
 use mcap::read::{Options, Summary};
+use mti_schemas::{FilteredImuSample, RawImuSample};
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -469,7 +469,7 @@ fn read_linear(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::recording::{ImuCovariance, Recorder};
+    use crate::{ImuCovariance, Recorder};
     use std::collections::BTreeMap;
 
     fn write(path: &Path, n: u64) -> Vec<RawImuSample> {

@@ -1,18 +1,12 @@
-//! The shared parts of the one TOML configuration file (`--config FILE`): loading it, checking
-//! that only known sections appear, strict parsing of one section with errors that name the
-//! file, key and value, and the `[transport]` and `[client]` sections every process reads.
-//!
-//! Each crate owns its section type (`[driver]` in mti-driver, `[filter]` in mti-filter) and
-//! parses it with [`ConfigFile::section`]; unknown keys, wrong types and out-of-range values
-//! are errors.
+//! The sections of the one TOML configuration file (`--config FILE`) that every process reads,
+//! `[transport]` ([`TransportConfig`]) and `[client]` ([`ClientConfig`]), the range check
+//! ([`check_range`]) every section uses, and [`ConfigError`]. Loading the file is the job of
+//! the `mti-config` crate (`mti_config::ConfigFile`), so that what a client links has no TOML
+//! parser.
 
-use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use thiserror::Error;
-
-/// The sections a configuration file may have.
-pub const SECTIONS: [&str; 4] = ["driver", "filter", "client", "transport"];
 
 /// Why a configuration could not be used.
 #[derive(Debug, Error)]
@@ -67,88 +61,6 @@ pub enum ConfigError {
     },
 }
 
-/// A loaded configuration file (or none: every section then takes its defaults).
-#[derive(Debug, Clone, Default)]
-pub struct ConfigFile {
-    path: Option<PathBuf>,
-    table: toml::Table,
-}
-
-impl ConfigFile {
-    /// Reads and checks a file; `None` gives an empty configuration.
-    pub fn load(path: Option<&Path>) -> Result<Self, ConfigError> {
-        let Some(path) = path else {
-            return Ok(Self::default());
-        };
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-            path: path.to_owned(),
-            source,
-        })?;
-        Self::parse(&text, path)
-    }
-
-    /// Parses TOML text as if read from `path`.
-    pub fn parse(text: &str, path: &Path) -> Result<Self, ConfigError> {
-        if text.trim().is_empty() {
-            // most likely a write that did not finish; a file of comments selects the defaults
-            return Err(ConfigError::Syntax {
-                path: path.to_owned(),
-                message: "the file is empty (for the defaults, give no --config)".to_owned(),
-            });
-        }
-        let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
-            let at = e.span().map(|s| {
-                let before = text.get(..s.start).unwrap_or(text);
-                let line = before.matches('\n').count() + 1;
-                let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
-                format!("line {line}, column {column}: ")
-            });
-            ConfigError::Syntax {
-                path: path.to_owned(),
-                message: format!("{}{}", at.unwrap_or_default(), e.message().trim_end()),
-            }
-        })?;
-        for (key, value) in &table {
-            if !SECTIONS.contains(&key.as_str()) || !value.is_table() {
-                return Err(ConfigError::UnknownSection {
-                    path: path.to_owned(),
-                    key: key.clone(),
-                });
-            }
-        }
-        Ok(Self {
-            path: Some(path.to_owned()),
-            table,
-        })
-    }
-
-    /// Where the configuration came from, for messages: the file, or `defaults`.
-    pub fn origin(&self) -> String {
-        match &self.path {
-            Some(p) => p.display().to_string(),
-            None => "defaults".to_owned(),
-        }
-    }
-
-    /// Parses one section strictly (`#[serde(deny_unknown_fields)]` on `T` makes unknown keys
-    /// errors); a missing section gives `T::default()`.
-    pub fn section<T: DeserializeOwned + Default>(&self, name: &str) -> Result<T, ConfigError> {
-        match self.table.get(name) {
-            None => Ok(T::default()),
-            Some(value) => {
-                value
-                    .clone()
-                    .try_into()
-                    .map_err(|e: toml::de::Error| ConfigError::Key {
-                        path: self.path.clone().unwrap_or_default(),
-                        section: name.to_owned(),
-                        message: e.to_string().trim_end().to_owned(),
-                    })
-            }
-        }
-    }
-}
-
 /// Checks `lo <= value <= hi`, naming `key` in the error.
 pub fn check_range<T: PartialOrd + std::fmt::Display>(
     origin: &str,
@@ -190,6 +102,10 @@ impl Default for TransportConfig {
     }
 }
 
+/// Largest queue a subscriber may ask for, samples (`client.buffer_size`; the iceoryx2
+/// services are created with room for it).
+pub const MAX_BUFFER_SIZE: usize = 4096;
+
 /// `[client]`: how `mti-client` subscriptions (and the `mti` tools) receive.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -224,7 +140,7 @@ impl ClientConfig {
             "client.buffer_size",
             self.buffer_size,
             1,
-            crate::transport::MAX_BUFFER_SIZE,
+            MAX_BUFFER_SIZE,
         )?;
         check_range(
             origin,
@@ -247,35 +163,21 @@ impl ClientConfig {
 mod tests {
     use super::*;
 
-    #[derive(Debug, Default, Deserialize, PartialEq)]
-    #[serde(deny_unknown_fields, default)]
-    struct Demo {
-        rate: f64,
-    }
-
     #[test]
-    fn sections_parse_and_unknowns_are_named() {
-        let p = Path::new("x.toml");
-        let c = ConfigFile::parse("[driver]\nrate = 50.0\n", p).unwrap();
-        assert_eq!(c.section::<Demo>("driver").unwrap(), Demo { rate: 50.0 });
-        assert_eq!(c.section::<Demo>("filter").unwrap(), Demo::default());
-
-        let e = ConfigFile::parse("[drivers]\nrate = 1\n", p)
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("`drivers`") && e.contains("x.toml"), "{e}");
-
-        let c = ConfigFile::parse("[driver]\nrat = 5.0\n", p).unwrap();
-        let e = c.section::<Demo>("driver").unwrap_err().to_string();
-        assert!(e.contains("rat") && e.contains("[driver]"), "{e}");
-
-        let c = ConfigFile::parse("[driver]\nrate = \"fast\"\n", p).unwrap();
-        let e = c.section::<Demo>("driver").unwrap_err().to_string();
-        assert!(e.contains("fast") || e.contains("string"), "{e}");
-
+    fn ranges_name_the_key_and_client_values_are_checked() {
         let e = check_range("x.toml", "driver.rate", 0.0, 1.0, 2000.0)
             .unwrap_err()
             .to_string();
         assert!(e.contains("driver.rate") && e.contains('0'), "{e}");
+        assert!(ClientConfig::default().validate("defaults").is_ok());
+        let c = ClientConfig {
+            buffer_size: MAX_BUFFER_SIZE + 1,
+            ..ClientConfig::default()
+        };
+        let e = c.validate("x.toml").unwrap_err().to_string();
+        assert!(
+            e.contains("client.buffer_size") && e.contains("4097"),
+            "{e}"
+        );
     }
 }

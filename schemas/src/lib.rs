@@ -1,17 +1,18 @@
-//! The contract between the mti-shm processes: the sample types that live in shared memory,
-//! the service names, the iceoryx2 transport settings every process must agree on, and the
-//! shared parts of the TOML configuration.
+//! The contract between the mti-shm processes: the sample types that live in shared memory
+//! ([`RawImuSample`], [`FilteredImuSample`], [`device_info::DeviceInfo`]), their flags and
+//! [`Algorithm`] codes, the service names, the host clocks of every stamp, and the shared
+//! sections of the configuration ([`config::TransportConfig`], [`config::ClientConfig`]).
+//!
+//! The iceoryx2 ports are in `mti-transport`, loading the TOML file in `mti-config`, MCAP in
+//! `mti-recording`, logging in `mti-logging`.
 
 pub mod algorithm;
 pub mod config;
 pub mod device_info;
 pub mod flags;
-pub mod logging;
 pub mod names;
-pub mod recording;
 pub mod sample;
 pub mod time;
-pub mod transport;
 
 pub use algorithm::Algorithm;
 pub use sample::{FilteredImuSample, RawImuSample};

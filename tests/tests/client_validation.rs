@@ -8,9 +8,9 @@ use mti_client::{Client, ImuSample, Subscription};
 use mti_schemas::config::ClientConfig;
 use mti_schemas::flags::present;
 use mti_schemas::names::Topic;
-use mti_schemas::transport::{Delivery, TopicPublisher, create_node, iceoryx_config};
 use mti_schemas::{FilteredImuSample, RawImuSample};
 use mti_tests::Instance;
+use mti_transport::{Delivery, TopicPublisher, create_node, iceoryx_config};
 use std::collections::BTreeSet;
 use std::time::{Duration, Instant};
 

@@ -148,7 +148,7 @@ fn run_witness(
     up: std::sync::mpsc::Sender<()>,
 ) -> Result<Witness> {
     let config = ClientConfig {
-        buffer_size: mti_schemas::transport::MAX_BUFFER_SIZE,
+        buffer_size: mti_transport::MAX_BUFFER_SIZE,
         ..ClientConfig::default()
     };
     let client = Client::with_config("imu0", &transport, &config)?;
@@ -966,9 +966,9 @@ fn a_stuck_consumer_changes_no_rate_and_is_told_its_exact_loss() -> Result<()> {
 /// The nodes of the instance, (alive, dead), as iceoryx2 lists them (listing cleans nothing).
 fn node_states(inst: &Instance) -> Result<(usize, usize)> {
     use iceoryx2::prelude::*;
-    let config = mti_schemas::transport::iceoryx_config(&inst.transport)?;
+    let config = mti_transport::iceoryx_config(&inst.transport)?;
     let (mut alive_n, mut dead_n) = (0, 0);
-    Node::<mti_schemas::transport::Ipc>::list(&config, |state| {
+    Node::<mti_transport::Ipc>::list(&config, |state| {
         match state {
             NodeState::Alive(_) => alive_n += 1,
             NodeState::Dead(_) => dead_n += 1,

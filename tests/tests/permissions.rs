@@ -2,8 +2,8 @@
 //! owner-only, and a client in another process of the same user still works with them.
 
 use anyhow::{Result, ensure};
-use mti_schemas::transport::owner_only;
 use mti_tests::Instance;
+use mti_transport::owner_only;
 use std::os::unix::fs::{MetadataExt, PermissionsExt};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};

@@ -2,7 +2,7 @@
 //! `mti-driver --source replay` into `mti-filter` and a client.
 
 use anyhow::{Context, Result};
-use mti_schemas::recording::read;
+use mti_recording::read;
 use mti_tests::{Instance, bin, record_sim};
 use std::path::Path;
 use std::process::Command;
@@ -317,9 +317,7 @@ fn mti_record_holds_every_sample_published_in_its_window() -> Result<()> {
     );
     // the device as the driver described it on mti/imu0/device, beside the recorder's own
     // keys, read by this project's reader and by the PyPI one
-    let ours = mti_schemas::recording::stream_raw(&out, None)?
-        .metadata()
-        .clone();
+    let ours = mti_recording::stream_raw(&out, None)?.metadata().clone();
     let v: serde_json::Value = serde_json::from_slice(&py.stdout)?;
     let theirs = &v["metadata"]["mti-shm"];
     for (key, want) in [

@@ -2,7 +2,7 @@
 //! so no other test of this crate loads the two cores while it measures.
 
 use anyhow::Result;
-use mti_schemas::recording::read;
+use mti_recording::read;
 use mti_tests::{Instance, record_sim};
 use std::time::{Duration, Instant};
 

@@ -12,13 +12,13 @@
 //! (real time: the driver never stalls) or makes the publisher wait (replay at full speed:
 //! nothing lost) is the publisher's choice, per port.
 
-use crate::config::TransportConfig;
-use crate::device_info::DeviceInfo;
-use crate::names::{Topic, device_info_service_name, service_name};
 use iceoryx2::config::Config;
 use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
+use mti_schemas::config::TransportConfig;
+use mti_schemas::device_info::DeviceInfo;
+use mti_schemas::names::{Topic, device_info_service_name, service_name};
 use std::fmt::Debug;
 use thiserror::Error;
 
@@ -35,7 +35,7 @@ pub const EVENT_PUBLISHER_DOWN: usize = 2;
 pub const EVENT_PUBLISHER_DEAD: usize = 3;
 
 /// Largest queue a subscriber may ask for, samples.
-pub const MAX_BUFFER_SIZE: usize = 4096;
+pub use mti_schemas::config::MAX_BUFFER_SIZE;
 /// Samples a subscriber may hold borrowed at once.
 pub const MAX_BORROWED: usize = 16;
 /// Subscribers per topic.

@@ -90,11 +90,10 @@ pub fn read_topics(
 ) -> Result<Vec<(Topic, SixAxes)>> {
     let need_filtered = topics.contains(&Topic::Filtered);
     let rec = if need_filtered {
-        mti_schemas::recording::read(path, device)
-            .with_context(|| format!("reading {}", path.display()))?
+        mti_recording::read(path, device).with_context(|| format!("reading {}", path.display()))?
     } else {
-        mti_schemas::recording::Recording {
-            raw: mti_schemas::recording::read_raw(path, device)
+        mti_recording::Recording {
+            raw: mti_recording::read_raw(path, device)
                 .with_context(|| format!("reading {}", path.display()))?,
             ..Default::default()
         }

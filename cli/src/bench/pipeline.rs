@@ -11,8 +11,8 @@ use mti_client::Client;
 use mti_schemas::config::ClientConfig;
 use mti_schemas::names::Topic;
 use mti_schemas::time::monotonic_ns;
-use mti_schemas::transport::{create_node, iceoryx_config, open_topic};
 use mti_schemas::{FilteredImuSample, RawImuSample};
+use mti_transport::{create_node, iceoryx_config, open_topic};
 use std::os::unix::net::UnixDatagram;
 use std::time::{Duration, Instant};
 
@@ -166,7 +166,7 @@ const IDLE: Duration = Duration::from_secs(3);
 /// Waits until a service has `n` subscribers.
 fn wait_subscribers<T: std::fmt::Debug + ZeroCopySend + 'static>(
     data: &iceoryx2::service::port_factory::publish_subscribe::PortFactory<
-        mti_schemas::transport::Ipc,
+        mti_transport::Ipc,
         T,
         (),
     >,
@@ -191,7 +191,7 @@ fn wait_subscribers<T: std::fmt::Debug + ZeroCopySend + 'static>(
 /// relay's and the receiver's), samples: iceoryx2 drops what a lossless publisher sends into
 /// a full queue whose subscriber has not attached to the connection yet (it attaches on its
 /// first receive after the publisher appeared), so a deep queue covers the start.
-const REPLAY_BUFFER: usize = mti_schemas::transport::MAX_BUFFER_SIZE;
+const REPLAY_BUFFER: usize = mti_transport::MAX_BUFFER_SIZE;
 
 fn instance_toml(wake: Wake, lossless: bool) -> String {
     let mut t = String::new();
@@ -207,7 +207,7 @@ fn instance_toml(wake: Wake, lossless: bool) -> String {
 /// Waits until a service has a publisher, so a receive attaches to its connection.
 fn wait_publisher<T: std::fmt::Debug + ZeroCopySend + 'static>(
     data: &iceoryx2::service::port_factory::publish_subscribe::PortFactory<
-        mti_schemas::transport::Ipc,
+        mti_transport::Ipc,
         T,
         (),
     >,
@@ -317,9 +317,9 @@ fn mti_latency(wake: Wake, rate: f64, count: u64, warm: u64) -> Result<Latency> 
 
 /// The bare iceoryx2 receiving end in this process.
 struct IoxReceiver {
-    _node: Node<mti_schemas::transport::Ipc>,
-    sub: iceoryx2::port::subscriber::Subscriber<mti_schemas::transport::Ipc, FilteredImuSample, ()>,
-    listener: iceoryx2::port::listener::Listener<mti_schemas::transport::Ipc>,
+    _node: Node<mti_transport::Ipc>,
+    sub: iceoryx2::port::subscriber::Subscriber<mti_transport::Ipc, FilteredImuSample, ()>,
+    listener: iceoryx2::port::listener::Listener<mti_transport::Ipc>,
     hop1: roles::Hop<RawImuSample>,
     hop2: roles::Hop<FilteredImuSample>,
 }

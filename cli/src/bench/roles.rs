@@ -13,11 +13,11 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use mti_schemas::config::TransportConfig;
 use mti_schemas::time::monotonic_ns;
-use mti_schemas::transport::{
+use mti_schemas::{FilteredImuSample, RawImuSample};
+use mti_transport::{
     Ipc, MAX_BORROWED, MAX_BUFFER_SIZE, MAX_NODES, MAX_PUBLISHERS, MAX_SUBSCRIBERS, create_node,
     iceoryx_config,
 };
-use mti_schemas::{FilteredImuSample, RawImuSample};
 use std::fmt::Debug;
 use std::os::unix::net::UnixDatagram;
 use std::path::PathBuf;

@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget};
 use mti_driver::config::DriverConfig;
-use mti_schemas::recording::{ImuCovariance, Recorder};
+use mti_recording::{ImuCovariance, Recorder};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;

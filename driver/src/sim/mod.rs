@@ -78,9 +78,9 @@ impl SimSample {
 
     /// The truth as recorded on the `truth` channel, for the sample stamped `stamp_ns`
     /// (`seq` and `session` are the recorder's to set).
-    pub fn truth_record(&self, stamp_ns: u64) -> mti_schemas::recording::ImuTruth {
+    pub fn truth_record(&self, stamp_ns: u64) -> mti_recording::ImuTruth {
         let t = &self.truth;
-        mti_schemas::recording::ImuTruth {
+        mti_recording::ImuTruth {
             seq: 0,
             session: 0,
             stamp_ns,

@@ -16,7 +16,7 @@ pub struct SourceSample {
     /// The sample, ready but for `seq`, `session` and `publish_ns`.
     pub raw: RawImuSample,
     /// The noiseless truth (simulator only); `seq` and `session` are set by the publisher.
-    pub truth: Option<mti_schemas::recording::ImuTruth>,
+    pub truth: Option<mti_recording::ImuTruth>,
     /// This sample starts a new session (a replay that loops).
     pub new_session: bool,
 }

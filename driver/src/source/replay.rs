@@ -11,8 +11,8 @@
 use super::sim::sleep_until;
 use super::{Source, SourceSample};
 use anyhow::{Context, Result, bail};
+use mti_recording::RawStream;
 use mti_schemas::RawImuSample;
-use mti_schemas::recording::RawStream;
 use mti_schemas::time::monotonic_ns;
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
@@ -69,7 +69,7 @@ impl ReplaySource {
     /// The file's CRCs are checked before this returns; a message that does not decode later
     /// ends the replay with an error.
     pub fn open(path: &Path, device: Option<&str>, speed: Speed, looping: bool) -> Result<Self> {
-        let stream = mti_schemas::recording::stream_raw(path, device)
+        let stream = mti_recording::stream_raw(path, device)
             .with_context(|| format!("reading the recording {}", path.display()))?;
         let expected = stream.expected().unwrap_or(0);
         let mut source = Self::new(Vec::new(), speed, looping);

@@ -1,7 +1,7 @@
 //! What a driver tells about the device it reads, for the processes that record or display
 //! it: published on `mti/<device>/device` ([`crate::names::device_info_service_name`]) once a
 //! second and at every new session, the latest kept for late subscribers (see
-//! [`crate::transport::DeviceInfoPublisher`]).
+//! `mti_transport::DeviceInfoPublisher`).
 
 mod codec;
 

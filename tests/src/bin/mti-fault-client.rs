@@ -16,7 +16,7 @@
 
 use anyhow::{Context, Result, bail};
 use mti_client::{Client, ImuSample, Received, Subscription, wait_any};
-use mti_schemas::config::{ClientConfig, ConfigFile, TransportConfig};
+use mti_config::{ClientConfig, ConfigFile, TransportConfig};
 use mti_schemas::time::monotonic_ns;
 use std::io::Write;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -122,7 +122,7 @@ fn drain<T: ImuSample>(
 
 fn main() -> Result<()> {
     let args = parse()?;
-    mti_schemas::logging::init(0);
+    mti_logging::init(0);
     let file = ConfigFile::load(args.config.as_deref())?;
     let transport: TransportConfig = file.section("transport")?;
     let config: ClientConfig = file.section("client")?;
