@@ -21,6 +21,10 @@ pub struct DoctorArgs {
     /// tree); the device is then asked only on an explicit --port.
     #[arg(long, default_value = "/")]
     root: PathBuf,
+    /// Check the access of this user (from the root's /etc/passwd and /etc/group) instead of
+    /// the caller's, e.g. `sudo mti doctor --user alice`.
+    #[arg(long)]
+    user: Option<String>,
     /// Do not talk to the device.
     #[arg(long)]
     no_probe: bool,
@@ -31,7 +35,16 @@ pub struct DoctorArgs {
 
 /// Runs `mti doctor`; fails (exit status 1) when a finding is a problem.
 pub fn run(_common: &Common, args: DoctorArgs) -> Result<()> {
-    let user = User::current();
+    let user = match &args.user {
+        Some(name) => match User::named(&args.root, name) {
+            Some(u) => u,
+            None => bail!(
+                "--user {name}: no such user in {}",
+                args.root.join("etc/passwd").display()
+            ),
+        },
+        None => User::current(),
+    };
     let (mut findings, openable) = doctor::examine(&args.root, &user, args.port.as_deref());
     let real_root = args.root == std::path::Path::new("/");
     if !args.no_probe {

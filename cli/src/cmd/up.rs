@@ -137,7 +137,8 @@ fn sibling(name: &str) -> Result<PathBuf> {
     let path = dir.join(name);
     if !path.exists() {
         bail!(
-            "{} not found beside {} (build the workspace: cargo build --release)",
+            "{} not found beside {} (build the workspace: cargo build --release; or install all \
+             three binaries, as the README's Install section shows)",
             name,
             exe.display()
         );

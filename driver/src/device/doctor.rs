@@ -119,6 +119,34 @@ impl User {
         Self { uid, gids }
     }
 
+    /// The user `name` as `root`'s `/etc/passwd` and `/etc/group` describe it (primary group
+    /// and every group that lists it): whose access to check when the doctor runs as another
+    /// user (`sudo mti doctor --user alice`). `None` if there is no such user.
+    pub fn named(root: &Path, name: &str) -> Option<Self> {
+        let passwd = std::fs::read_to_string(under(root, "/etc/passwd")).ok()?;
+        let (uid, gid) = passwd.lines().find_map(|l| {
+            let f: Vec<&str> = l.split(':').collect();
+            match f.as_slice() {
+                [n, _, uid, gid, ..] if *n == name => Some((uid.parse().ok()?, gid.parse().ok()?)),
+                _ => None,
+            }
+        })?;
+        let mut gids = vec![gid];
+        let groups = std::fs::read_to_string(under(root, "/etc/group")).unwrap_or_default();
+        for l in groups.lines() {
+            let f: Vec<&str> = l.split(':').collect();
+            if let [_, _, id, members, ..] = f.as_slice()
+                && members.split(',').any(|m| m == name)
+                && let Ok(id) = id.parse()
+            {
+                gids.push(id);
+            }
+        }
+        gids.sort_unstable();
+        gids.dedup();
+        Some(Self { uid, gids })
+    }
+
     /// Whether a node of `mode`, owned by `owner`:`group`, can be opened for read and write.
     pub fn can_read_write(&self, mode: u32, owner: u32, group: u32) -> bool {
         self.uid == 0

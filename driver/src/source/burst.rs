@@ -19,6 +19,7 @@ const SAME_BURST_NS: u64 = 500_000;
 pub struct BurstDetector {
     delays: Vec<i64>,
     arrivals: Vec<u64>,
+    device: Vec<u64>,
     period_ms: Option<f64>,
     warned: bool,
 }
@@ -29,6 +30,7 @@ impl BurstDetector {
         Self {
             delays: Vec::with_capacity(WINDOW),
             arrivals: Vec::with_capacity(WINDOW),
+            device: Vec::with_capacity(WINDOW),
             ..Self::default()
         }
     }
@@ -44,6 +46,7 @@ impl BurstDetector {
     pub fn on_sample(&mut self, arrival_ns: u64, device_ns: u64) -> Option<f64> {
         self.delays.push(arrival_ns as i64 - (device_ns as i64));
         self.arrivals.push(arrival_ns);
+        self.device.push(device_ns);
         if self.delays.len() < WINDOW {
             return None;
         }
@@ -67,8 +70,24 @@ impl BurstDetector {
         self.arrivals.clear();
         gaps.sort_unstable();
         let median_gap = gaps.get(gaps.len() / 2).copied();
+        // Samples that arrive one by one at their own pace, late now and then (a loaded host),
+        // are no bursts: the bursts' spacing must differ from the sample period.
+        let mut steps: Vec<u64> = self
+            .device
+            .windows(2)
+            .filter_map(|w| match w {
+                [a, b] => Some(b.saturating_sub(*a)),
+                _ => None,
+            })
+            .collect();
+        self.device.clear();
+        steps.sort_unstable();
+        let sample_period = steps.get(steps.len() / 2).copied().unwrap_or(0).max(1);
         self.period_ms = median_gap
-            .filter(|_| spread > BURST_SPREAD_NS)
+            .filter(|&g| {
+                let ratio = g as f64 / sample_period as f64;
+                spread > BURST_SPREAD_NS && (ratio - 1.0).abs() > 0.15
+            })
             .map(|g| g as f64 / 1e6);
         match self.period_ms {
             Some(ms) if !self.warned => {
@@ -83,6 +102,7 @@ impl BurstDetector {
     pub fn reset_window(&mut self) {
         self.delays.clear();
         self.arrivals.clear();
+        self.device.clear();
     }
 }
 
@@ -127,6 +147,19 @@ mod tests {
             let ms = d.period_ms().unwrap_or(0.0);
             assert!((ms - 16.0).abs() < 1.0, "{rate} Hz: {ms} ms");
         }
+    }
+
+    #[test]
+    fn samples_late_now_and_then_on_a_loaded_host_are_not_bursts() {
+        // Every tenth sample 8 ms late: a wide spread, but each sample arrives on its own.
+        let mut d = BurstDetector::new();
+        let period = 10e6;
+        for k in 0..(4 * WINDOW) as u64 {
+            let t = 5e9 + k as f64 * period;
+            let late = if k % 10 == 0 { 8e6 } else { 0.0 };
+            assert_eq!(d.on_sample((t + late) as u64, t as u64), None);
+        }
+        assert_eq!(d.period_ms(), None);
     }
 
     #[test]
