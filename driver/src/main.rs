@@ -338,6 +338,22 @@ fn run(cli: Cli) -> Result<()> {
         return Ok(());
     }
     let stop = install_stop()?;
+    // the topic first (one publisher per topic), so that a second driver for the device is
+    // refused before it touches the device
+    let lossless = driver.source == SourceKind::Replay && cli.speed == Speed::Max;
+    let config = iceoryx_config(&transport)?;
+    let node = create_node(&config, "mti-driver")?;
+    let delivery = if lossless {
+        Delivery::Lossless
+    } else {
+        Delivery::RealTime
+    };
+    let mut publisher = RawPublisher::new(&node, &cli.device, delivery)
+        .with_context(|| format!("publishing mti/{}/raw", cli.device))?;
+    let mut announcer = DeviceAnnouncer::new(
+        DeviceInfoPublisher::create(&node, &cli.device)
+            .with_context(|| format!("publishing mti/{}/device", cli.device))?,
+    );
     let mut source: Box<dyn Source> = match driver.source {
         SourceKind::Sim => {
             let seed = driver.seed.unwrap_or_else(rand::random);
@@ -379,22 +395,7 @@ fn run(cli: Cli) -> Result<()> {
             Box::new(source)
         }
     };
-    let lossless = driver.source == SourceKind::Replay && cli.speed == Speed::Max;
-
-    let config = iceoryx_config(&transport)?;
-    let node = create_node(&config, "mti-driver")?;
-    let delivery = if lossless {
-        Delivery::Lossless
-    } else {
-        Delivery::RealTime
-    };
-    let mut publisher = RawPublisher::new(&node, &cli.device, delivery)
-        .with_context(|| format!("publishing mti/{}/raw", cli.device))?;
     tracing::info!(session = format!("{:016x}", publisher.session()), device = %cli.device, "publishing");
-    let mut announcer = DeviceAnnouncer::new(
-        DeviceInfoPublisher::create(&node, &cli.device)
-            .with_context(|| format!("publishing mti/{}/device", cli.device))?,
-    );
     announcer.announce(true, publisher.session(), &driver, source.as_ref());
     let mut recorder = match &cli.record {
         Some(path) => Some(open_recorder(

@@ -14,6 +14,7 @@
 
 use iceoryx2::config::Config;
 use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
+use iceoryx2::port::publisher::PublisherCreateError;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use mti_schemas::config::TransportConfig;
@@ -40,8 +41,12 @@ pub use mti_schemas::config::MAX_BUFFER_SIZE;
 pub const MAX_BORROWED: usize = 16;
 /// Subscribers per topic.
 pub const MAX_SUBSCRIBERS: usize = 32;
-/// Publishers per topic (one live, room for a restarting one while the dead is cleaned up).
-pub const MAX_PUBLISHERS: usize = 4;
+/// Publishers per topic: one. A second driver or filter for a device is refused
+/// ([`TransportError::Taken`]); a dead one's place is reclaimed by the dead-node cleanup.
+pub const MAX_PUBLISHERS: usize = 1;
+/// Notifiers per topic's event service: the publisher's, and room for a dead one's until the
+/// dead-node cleanup removes it.
+pub const MAX_NOTIFIERS: usize = 4;
 /// Processes per topic.
 pub const MAX_NODES: usize = 48;
 
@@ -58,6 +63,14 @@ pub enum TransportError {
         "transport.root_path `{0}` is not a valid path (absolute, at most {MAX_ROOT_PATH_LEN} bytes)"
     )]
     RootPath(String),
+    /// Another live process publishes the topic already (one publisher per topic).
+    #[error("{service} is already published by {owner}: stop it first (one publisher per topic)")]
+    Taken {
+        /// The service.
+        service: String,
+        /// The process that publishes it.
+        owner: PublisherOwner,
+    },
     /// A service name could not be formed.
     #[error("service name `{0}` is invalid")]
     ServiceName(String),
@@ -80,6 +93,110 @@ impl TransportError {
             what,
             service: service.to_owned(),
             detail: format!("{e:?}"),
+        }
+    }
+}
+
+/// The process that holds a topic's publisher, as iceoryx2 lists its node.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PublisherOwner {
+    /// The node's name (`mti-driver`, `mti-filter` …); empty if the node has no details.
+    pub node: String,
+    /// The process's executable file name.
+    pub executable: String,
+    /// The process id.
+    pub pid: i32,
+}
+
+impl std::fmt::Display for PublisherOwner {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "node `{}` (pid {}, {})",
+            self.node, self.pid, self.executable
+        )
+    }
+}
+
+/// The live processes that publish on a service, and whether a dead node still holds a port
+/// of it.
+fn publisher_owners<T: Debug + ZeroCopySend + 'static>(
+    service: &publish_subscribe::PortFactory<Ipc, T, ()>,
+) -> (Vec<PublisherOwner>, bool) {
+    use iceoryx2::node::{NodeState, NodeView};
+    use iceoryx2::prelude::PortFactory;
+    let mut ids = Vec::new();
+    service.dynamic_config().list_publishers(|p| {
+        ids.push(p.node_id);
+        CallbackProgression::Continue
+    });
+    let mut owners = Vec::new();
+    let mut dead = false;
+    // a listing failure leaves the owner unnamed; the refusal stands
+    let _ = service.nodes(|state| {
+        match &state {
+            NodeState::Alive(view) if ids.contains(view.id()) => {
+                let details = view.details().as_ref();
+                owners.push(PublisherOwner {
+                    node: details.map(|d| d.name().to_string()).unwrap_or_default(),
+                    executable: details
+                        .map(|d| d.executable().to_string())
+                        .unwrap_or_default(),
+                    pid: details.map_or(0, |d| d.process_id().value()),
+                });
+            }
+            NodeState::Dead(_) => dead = true,
+            _ => {}
+        }
+        CallbackProgression::Continue
+    });
+    (owners, dead)
+}
+
+/// How long a publisher's creation waits for the dead-node cleanup of a killed predecessor.
+const RECLAIM_WAIT: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// Creates the one publisher of a service with `build`. If the service has one already, a dead
+/// node's is reclaimed (the dead-node cleanup, retried for up to 2 s) and a live process's is a
+/// [`TransportError::Taken`] naming it.
+fn sole_publisher<T: Debug + ZeroCopySend + 'static>(
+    node: &Node<Ipc>,
+    name: &str,
+    service: &publish_subscribe::PortFactory<Ipc, T, ()>,
+    build: impl Fn() -> Result<iceoryx2::port::publisher::Publisher<Ipc, T, ()>, PublisherCreateError>,
+) -> Result<iceoryx2::port::publisher::Publisher<Ipc, T, ()>, TransportError> {
+    let deadline = std::time::Instant::now() + RECLAIM_WAIT;
+    loop {
+        match build() {
+            Ok(p) => return Ok(p),
+            Err(PublisherCreateError::ExceedsMaxSupportedPublishers) => {
+                let (owners, dead) = publisher_owners(service);
+                if let Some(owner) = owners.into_iter().next() {
+                    return Err(TransportError::Taken {
+                        service: name.to_owned(),
+                        owner,
+                    });
+                }
+                if std::time::Instant::now() >= deadline {
+                    return Err(TransportError::iceoryx(
+                        "create publisher",
+                        name,
+                        PublisherCreateError::ExceedsMaxSupportedPublishers,
+                    ));
+                }
+                if dead {
+                    let cleanup = node.blocking_cleanup_dead_nodes(DEAD_NODE_CLEANUP_WAIT);
+                    tracing::info!(
+                        service = name,
+                        dead_nodes = cleanup.cleanups,
+                        "reclaimed the publisher of a dead node"
+                    );
+                } else {
+                    // the holder is going away (or is not listed yet): look again shortly
+                    std::thread::sleep(std::time::Duration::from_millis(10));
+                }
+            }
+            Err(e) => return Err(TransportError::iceoryx("create publisher", name, e)),
         }
     }
 }
@@ -263,7 +380,7 @@ pub fn open_topic<T: Debug + ZeroCopySend + 'static>(
     let event = node
         .service_builder(&service_name)
         .event()
-        .max_notifiers(MAX_PUBLISHERS)
+        .max_notifiers(MAX_NOTIFIERS)
         .max_listeners(MAX_SUBSCRIBERS)
         .max_nodes(MAX_NODES)
         .notifier_created_event(EventId::new(EVENT_PUBLISHER_UP))
@@ -317,13 +434,14 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> TopicPublisher<T> {
             Delivery::RealTime => BackpressureStrategy::DiscardData,
             Delivery::Lossless => BackpressureStrategy::RetryUntilDelivered,
         };
-        let publisher = services
-            .data
-            .publisher_builder()
-            .max_loaned_samples(2)
-            .backpressure_strategy(strategy)
-            .create()
-            .map_err(|e| TransportError::iceoryx("create publisher", &services.name, e))?;
+        let publisher = sole_publisher(node, &services.name, &services.data, || {
+            services
+                .data
+                .publisher_builder()
+                .max_loaned_samples(2)
+                .backpressure_strategy(strategy)
+                .create()
+        })?;
         let notifier = services
             .event
             .notifier_builder()
@@ -442,11 +560,9 @@ impl DeviceInfoPublisher {
     /// Creates the publisher of `device`'s information.
     pub fn create(node: &Node<Ipc>, device: &str) -> Result<Self, TransportError> {
         let (name, service) = open_device_info(node, device)?;
-        let publisher = service
-            .publisher_builder()
-            .max_loaned_samples(1)
-            .create()
-            .map_err(|e| TransportError::iceoryx("create publisher", &name, e))?;
+        let publisher = sole_publisher(node, &name, &service, || {
+            service.publisher_builder().max_loaned_samples(1).create()
+        })?;
         Ok(Self {
             publisher,
             name,
