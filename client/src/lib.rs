@@ -60,6 +60,25 @@ pub enum ClientError {
     Config(#[from] mti_schemas::config::ConfigError),
 }
 
+/// Each per-operation transport error is a [`ClientError::Transport`].
+macro_rules! transport_from {
+    ($($error:ident),*) => {$(
+        impl From<mti_transport::$error> for ClientError {
+            fn from(e: mti_transport::$error) -> Self {
+                ClientError::Transport(e.into())
+            }
+        }
+    )*};
+}
+transport_from!(
+    InstanceError,
+    NodeError,
+    OpenError,
+    PortError,
+    SendError,
+    ReceiveError
+);
+
 /// A connection to one device's topics: an iceoryx2 node in the configured instance.
 pub struct Client {
     node: Node<Ipc>,

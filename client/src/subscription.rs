@@ -10,8 +10,8 @@ use mti_schemas::config::ClientConfig;
 use mti_schemas::names::Topic;
 use mti_schemas::{FilteredImuSample, RawImuSample};
 use mti_transport::{
-    EVENT_PUBLISHER_DEAD, EVENT_PUBLISHER_DOWN, EVENT_PUBLISHER_UP, EVENT_SAMPLE, Ipc,
-    TopicServices, TransportError, open_topic,
+    EVENT_PUBLISHER_DEAD, EVENT_PUBLISHER_DOWN, EVENT_PUBLISHER_UP, EVENT_SAMPLE, Ipc, PortError,
+    ReceiveError, TopicServices, open_topic,
 };
 use std::fmt::Debug;
 use std::ops::Deref;
@@ -196,12 +196,18 @@ impl<T: ImuSample> Subscription<T> {
             .subscriber_builder()
             .buffer_size(config.buffer_size)
             .create()
-            .map_err(|e| receive_error(&services.name, "create subscriber", e))?;
+            .map_err(|source| PortError::Subscriber {
+                service: services.name.clone(),
+                source,
+            })?;
         let listener = services
             .event
             .listener_builder()
             .create()
-            .map_err(|e| receive_error(&services.name, "create listener", e))?;
+            .map_err(|source| PortError::Listener {
+                service: services.name.clone(),
+                source,
+            })?;
         Ok(Self {
             subscriber,
             listener,
@@ -262,7 +268,10 @@ impl<T: ImuSample> Subscription<T> {
             let sample = self
                 .subscriber
                 .receive()
-                .map_err(|e| receive_error(&self.services.name, "receive", e))?;
+                .map_err(|source| ReceiveError::Receive {
+                    service: self.services.name.clone(),
+                    source,
+                })?;
             let Some(sample) = sample else {
                 return Ok(None);
             };
@@ -339,7 +348,10 @@ impl<T: ImuSample> Subscription<T> {
                 let mut state = self.publisher;
                 self.listener
                     .timed_wait(|a| apply_event(&mut state, a.id.as_value()), deadline - now)
-                    .map_err(|e| receive_error(&self.services.name, "wait", e))?;
+                    .map_err(|source| ReceiveError::Wait {
+                        service: self.services.name.clone(),
+                        source,
+                    })?;
                 self.publisher = state;
             }
         }
@@ -355,7 +367,10 @@ impl<T: ImuSample> Subscription<T> {
         let mut state = self.publisher;
         self.listener
             .try_wait(|a| apply_event(&mut state, a.id.as_value()))
-            .map_err(|e| receive_error(&self.services.name, "poll events", e))?;
+            .map_err(|source| ReceiveError::Wait {
+                service: self.services.name.clone(),
+                source,
+            })?;
         self.publisher = state;
         Ok(())
     }
@@ -397,10 +412,6 @@ fn apply_event(state: &mut PublisherState, id: usize) {
         EVENT_PUBLISHER_DEAD => PublisherState::Dead,
         _ => *state,
     };
-}
-
-fn receive_error(service: &str, what: &'static str, e: impl Debug) -> ClientError {
-    ClientError::Transport(TransportError::iceoryx(what, service, e))
 }
 
 /// Iterator over the samples queued at the time of each call to `next`.

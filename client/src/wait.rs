@@ -4,7 +4,7 @@ use crate::ClientError;
 use crate::subscription::{ImuSample, Subscription};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
-use mti_transport::{Ipc, TransportError};
+use mti_transport::{Ipc, ReceiveError};
 use std::time::Duration;
 
 /// Something [`wait_any`] can wait on.
@@ -38,24 +38,21 @@ pub fn wait_any(subs: &[&dyn Waitable], timeout: Duration) -> Result<Vec<usize>,
     if !now.is_empty() || subs.is_empty() {
         return Ok(now);
     }
-    let err = |what: &'static str, e: &dyn std::fmt::Debug| {
-        ClientError::Transport(TransportError::iceoryx(what, "waitset", e))
-    };
     let waitset = WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Ipc>()
-        .map_err(|e| err("create waitset", &e))?;
+        .map_err(ReceiveError::WaitSetCreate)?;
     let mut guards = Vec::with_capacity(subs.len());
     for s in subs {
         guards.push(
             waitset
                 .attach_notification(s.wake_listener())
-                .map_err(|e| err("attach", &e))?,
+                .map_err(ReceiveError::WaitSetAttach)?,
         );
     }
     waitset
         .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout)
-        .map_err(|e| err("wait", &e))?;
+        .map_err(ReceiveError::WaitSetRun)?;
     for s in subs {
         // consume the wake-ups so the next wait sleeps again
         let _ = s.wake_listener().try_wait(|_| {});

@@ -16,7 +16,9 @@ use iceoryx2::prelude::*;
 use mti_schemas::names::Topic;
 use mti_schemas::time::monotonic_ns;
 use mti_schemas::{FilteredImuSample, RawImuSample};
-use mti_transport::{Delivery, Ipc, TopicPublisher, TransportError, open_topic};
+use mti_transport::{
+    Delivery, Ipc, PortError, ReceiveError, TopicPublisher, TransportError, open_topic,
+};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use thiserror::Error;
@@ -30,10 +32,19 @@ pub enum ServiceError {
     /// Setting up or using the transport failed.
     #[error(transparent)]
     Transport(#[from] TransportError),
-    /// The WaitSet failed.
-    #[error("iceoryx2 waitset: {0}")]
-    WaitSet(String),
 }
+
+/// Each per-operation transport error is a [`ServiceError::Transport`].
+macro_rules! transport_from {
+    ($($error:ident),*) => {$(
+        impl From<mti_transport::$error> for ServiceError {
+            fn from(e: mti_transport::$error) -> Self {
+                ServiceError::Transport(e.into())
+            }
+        }
+    )*};
+}
+transport_from!(OpenError, PortError, SendError, ReceiveError);
 
 /// What the service did, reported when it stops.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -91,18 +102,23 @@ impl FilterService {
         delivery: Delivery,
     ) -> Result<Self, ServiceError> {
         let raw = open_topic::<RawImuSample>(node, device, Topic::Raw)?;
-        let iox = |what, e: &dyn std::fmt::Debug| TransportError::iceoryx(what, &raw.name, e);
         let subscriber = raw
             .data
             .subscriber_builder()
             .buffer_size(buffer_size)
             .create()
-            .map_err(|e| iox("create subscriber", &e))?;
-        let listener = raw
-            .event
-            .listener_builder()
-            .create()
-            .map_err(|e| iox("create listener", &e))?;
+            .map_err(|source| PortError::Subscriber {
+                service: raw.name.clone(),
+                source,
+            })?;
+        let listener =
+            raw.event
+                .listener_builder()
+                .create()
+                .map_err(|source| PortError::Listener {
+                    service: raw.name.clone(),
+                    source,
+                })?;
         let publisher = TopicPublisher::create(node, device, Topic::Filtered, delivery)?;
         let poll = Poll::of(&config);
         Ok(Self {
@@ -185,7 +201,10 @@ impl SamplePath {
             let received = self
                 .subscriber
                 .receive()
-                .map_err(|e| TransportError::iceoryx("receive", &self.raw.name, e))?;
+                .map_err(|source| ReceiveError::Receive {
+                    service: self.raw.name.clone(),
+                    source,
+                })?;
             let Some(sample) = received else { break };
             let filtered = self.bank.process(&sample);
             drop(sample);
@@ -211,16 +230,15 @@ impl FilterService {
         let waitset = WaitSetBuilder::new()
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Ipc>()
-            .map_err(|e| ServiceError::WaitSet(format!("{e:?}")))?;
+            .map_err(ReceiveError::WaitSetCreate)?;
         let _event_guard = waitset
             .attach_notification(&self.listener)
-            .map_err(|e| ServiceError::WaitSet(format!("{e:?}")))?;
+            .map_err(ReceiveError::WaitSetAttach)?;
         let _tick_guard = waitset
             .attach_interval(TICK)
-            .map_err(|e| ServiceError::WaitSet(format!("{e:?}")))?;
+            .map_err(ReceiveError::WaitSetAttach)?;
         let mut last_log = Instant::now();
         let mut logged = self.path.stats();
-        let wait_err = |e: &dyn std::fmt::Debug| ServiceError::WaitSet(format!("{e:?}"));
         // Spin (in busy-poll mode) at the start and after every wake-up that brought samples.
         let mut spin_next = true;
         while !stop.load(Ordering::Relaxed) {
@@ -238,7 +256,7 @@ impl FilterService {
             }
             waitset
                 .wait_and_process_once(|_| CallbackProgression::Continue)
-                .map_err(|e| wait_err(&e))?;
+                .map_err(ReceiveError::WaitSetRun)?;
             // Consume the notifications, then the samples (also on a tick: nothing waits
             // longer than TICK even if a notification was lost).
             let _ = self.listener.try_wait(|_| {});

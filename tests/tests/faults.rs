@@ -976,7 +976,7 @@ fn node_states(inst: &Instance) -> Result<(usize, usize)> {
         }
         CallbackProgression::Continue
     })
-    .map_err(|e| anyhow::anyhow!("listing nodes: {e:?}"))?;
+    .context("listing nodes")?;
     Ok((alive_n, dead_n))
 }
 

@@ -21,7 +21,11 @@ use mti_schemas::config::TransportConfig;
 use mti_schemas::device_info::DeviceInfo;
 use mti_schemas::names::{Topic, device_info_service_name, service_name};
 use std::fmt::Debug;
-use thiserror::Error;
+
+mod error;
+pub use error::{
+    InstanceError, NodeError, OpenError, PortError, ReceiveError, SendError, TransportError,
+};
 
 /// The iceoryx2 service flavour of every port: inter-process, single-threaded ports.
 pub type Ipc = ipc::Service;
@@ -42,60 +46,13 @@ pub const MAX_BORROWED: usize = 16;
 /// Subscribers per topic.
 pub const MAX_SUBSCRIBERS: usize = 32;
 /// Publishers per topic: one. A second driver or filter for a device is refused
-/// ([`TransportError::Taken`]); a dead one's place is reclaimed by the dead-node cleanup.
+/// ([`PortError::Taken`]); a dead one's place is reclaimed by the dead-node cleanup.
 pub const MAX_PUBLISHERS: usize = 1;
 /// Notifiers per topic's event service: the publisher's, and room for a dead one's until the
 /// dead-node cleanup removes it.
 pub const MAX_NOTIFIERS: usize = 4;
 /// Processes per topic.
 pub const MAX_NODES: usize = 48;
-
-/// Why the transport could not be set up.
-#[derive(Debug, Error)]
-pub enum TransportError {
-    /// The prefix is not a valid file name.
-    #[error(
-        "transport.prefix `{0}` is not a valid file name prefix (1 to {MAX_PREFIX_LEN} bytes, no `/`)"
-    )]
-    Prefix(String),
-    /// The root path is not a valid absolute path.
-    #[error(
-        "transport.root_path `{0}` is not a valid path (absolute, at most {MAX_ROOT_PATH_LEN} bytes)"
-    )]
-    RootPath(String),
-    /// Another live process publishes the topic already (one publisher per topic).
-    #[error("{service} is already published by {owner}: stop it first (one publisher per topic)")]
-    Taken {
-        /// The service.
-        service: String,
-        /// The process that publishes it.
-        owner: PublisherOwner,
-    },
-    /// A service name could not be formed.
-    #[error("service name `{0}` is invalid")]
-    ServiceName(String),
-    /// iceoryx2 refused an operation.
-    #[error("iceoryx2: {what} `{service}`: {detail}")]
-    Iceoryx {
-        /// What was attempted.
-        what: &'static str,
-        /// The service.
-        service: String,
-        /// iceoryx2's error.
-        detail: String,
-    },
-}
-
-impl TransportError {
-    /// An iceoryx2 failure of `what` on `service`, keeping iceoryx2's error text.
-    pub fn iceoryx(what: &'static str, service: &str, e: impl Debug) -> Self {
-        TransportError::Iceoryx {
-            what,
-            service: service.to_owned(),
-            detail: format!("{e:?}"),
-        }
-    }
-}
 
 /// The process that holds a topic's publisher, as iceoryx2 lists its node.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -158,13 +115,13 @@ const RECLAIM_WAIT: std::time::Duration = std::time::Duration::from_secs(2);
 
 /// Creates the one publisher of a service with `build`. If the service has one already, a dead
 /// node's is reclaimed (the dead-node cleanup, retried for up to 2 s) and a live process's is a
-/// [`TransportError::Taken`] naming it.
+/// [`PortError::Taken`] naming it.
 fn sole_publisher<T: Debug + ZeroCopySend + 'static>(
     node: &Node<Ipc>,
     name: &str,
     service: &publish_subscribe::PortFactory<Ipc, T, ()>,
     build: impl Fn() -> Result<iceoryx2::port::publisher::Publisher<Ipc, T, ()>, PublisherCreateError>,
-) -> Result<iceoryx2::port::publisher::Publisher<Ipc, T, ()>, TransportError> {
+) -> Result<iceoryx2::port::publisher::Publisher<Ipc, T, ()>, PortError> {
     let deadline = std::time::Instant::now() + RECLAIM_WAIT;
     loop {
         match build() {
@@ -172,17 +129,16 @@ fn sole_publisher<T: Debug + ZeroCopySend + 'static>(
             Err(PublisherCreateError::ExceedsMaxSupportedPublishers) => {
                 let (owners, dead) = publisher_owners(service);
                 if let Some(owner) = owners.into_iter().next() {
-                    return Err(TransportError::Taken {
+                    return Err(PortError::Taken {
                         service: name.to_owned(),
                         owner,
                     });
                 }
                 if std::time::Instant::now() >= deadline {
-                    return Err(TransportError::iceoryx(
-                        "create publisher",
-                        name,
-                        PublisherCreateError::ExceedsMaxSupportedPublishers,
-                    ));
+                    return Err(PortError::Publisher {
+                        service: name.to_owned(),
+                        source: PublisherCreateError::ExceedsMaxSupportedPublishers,
+                    });
                 }
                 if dead {
                     let cleanup = node.blocking_cleanup_dead_nodes(DEAD_NODE_CLEANUP_WAIT);
@@ -196,7 +152,12 @@ fn sole_publisher<T: Debug + ZeroCopySend + 'static>(
                     std::thread::sleep(std::time::Duration::from_millis(10));
                 }
             }
-            Err(e) => return Err(TransportError::iceoryx("create publisher", name, e)),
+            Err(source) => {
+                return Err(PortError::Publisher {
+                    service: name.to_owned(),
+                    source,
+                });
+            }
         }
     }
 }
@@ -208,27 +169,27 @@ pub const MAX_ROOT_PATH_LEN: usize = 128;
 
 /// Builds the iceoryx2 config of a `[transport]` section, starting from iceoryx2's built-in
 /// defaults (not a global config file, so every process sees the same).
-pub fn iceoryx_config(t: &TransportConfig) -> Result<Config, TransportError> {
+pub fn iceoryx_config(t: &TransportConfig) -> Result<Config, InstanceError> {
     // iceoryx2 paths hold at most 255 bytes and it aborts on longer ones: the node folders and
     // tags under the root path take about 90 bytes besides the root and the prefix
     if t.prefix.len() > MAX_PREFIX_LEN {
-        return Err(TransportError::Prefix(t.prefix.clone()));
+        return Err(InstanceError::Prefix(t.prefix.clone()));
     }
     if t.root_path.len() > MAX_ROOT_PATH_LEN {
-        return Err(TransportError::RootPath(t.root_path.clone()));
+        return Err(InstanceError::RootPath(t.root_path.clone()));
     }
     let mut config = Config::default();
     config.global.prefix =
-        FileName::new(t.prefix.as_bytes()).map_err(|_| TransportError::Prefix(t.prefix.clone()))?;
+        FileName::new(t.prefix.as_bytes()).map_err(|_| InstanceError::Prefix(t.prefix.clone()))?;
     let mut root = t.root_path.clone();
     if !root.ends_with('/') {
         root.push('/');
     }
     if !root.starts_with('/') {
-        return Err(TransportError::RootPath(t.root_path.clone()));
+        return Err(InstanceError::RootPath(t.root_path.clone()));
     }
     let path =
-        Path::new(root.as_bytes()).map_err(|_| TransportError::RootPath(t.root_path.clone()))?;
+        Path::new(root.as_bytes()).map_err(|_| InstanceError::RootPath(t.root_path.clone()))?;
     config.global.set_root_path(&path);
     // Dead-node cleanup, pinned here rather than left to iceoryx2's defaults: a process
     // killed with SIGKILL leaves its node and ports behind, and nothing may stop the next
@@ -248,8 +209,10 @@ const DEAD_NODE_CLEANUP_WAIT: std::time::Duration = std::time::Duration::from_se
 /// process's services; logs how many it cleaned up. Signal handling is left to the process
 /// (iceoryx2's own handler would fight the binaries' Ctrl-C handling).
 pub fn create_node(config: &Config, name: &str) -> Result<Node<Ipc>, TransportError> {
-    let node_name =
-        NodeName::new(name).map_err(|e| TransportError::iceoryx("node name", name, e))?;
+    let node_name = NodeName::new(name).map_err(|source| NodeError::Name {
+        name: name.to_owned(),
+        source,
+    })?;
     // owner-only instance: the root path 0700 before the node, the management segment after
     owner_only_root(config)?;
     let node = NodeBuilder::new()
@@ -257,7 +220,10 @@ pub fn create_node(config: &Config, name: &str) -> Result<Node<Ipc>, TransportEr
         .config(config)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Ipc>()
-        .map_err(|e| TransportError::iceoryx("create node", name, e))?;
+        .map_err(|source| NodeError::Create {
+            name: name.to_owned(),
+            source,
+        })?;
     owner_only_mgmt_segment(config);
     let cleanup = node.blocking_cleanup_dead_nodes(DEAD_NODE_CLEANUP_WAIT);
     if cleanup.cleanups > 0 {
@@ -289,10 +255,13 @@ pub fn owner_only(mode: u32) -> bool {
 /// too), narrowed if it is ours and has group or other bits. iceoryx2 creates its folders in
 /// it with 0750, so this keeps everything below it from other users. A root of another user
 /// is left as it is (iceoryx2 then reports what it cannot do there).
-fn owner_only_root(config: &Config) -> Result<(), TransportError> {
+fn owner_only_root(config: &Config) -> Result<(), InstanceError> {
     use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
     let root = config.global.root_path().to_string();
-    let fail = |e: std::io::Error| TransportError::RootPath(format!("{root}: {e}"));
+    let fail = |source: std::io::Error| InstanceError::RootPathIo {
+        path: root.clone(),
+        source,
+    };
     let dir = std::path::Path::new(&root);
     if !dir.exists() {
         std::fs::DirBuilder::new()
@@ -303,7 +272,7 @@ fn owner_only_root(config: &Config) -> Result<(), TransportError> {
     }
     let meta = std::fs::metadata(dir).map_err(fail)?;
     if !meta.is_dir() {
-        return Err(TransportError::RootPath(format!("{root}: not a directory")));
+        return Err(InstanceError::RootPathNotDirectory(root));
     }
     // SAFETY: geteuid has no preconditions and cannot fail.
     let me = unsafe { libc::geteuid() };
@@ -359,12 +328,15 @@ pub fn open_topic<T: Debug + ZeroCopySend + 'static>(
     node: &Node<Ipc>,
     device: &str,
     topic: Topic,
-) -> Result<TopicServices<T>, TransportError> {
+) -> Result<TopicServices<T>, OpenError> {
     let name = service_name(device, topic);
-    let service_name: ServiceName = name
-        .as_str()
-        .try_into()
-        .map_err(|_| TransportError::ServiceName(name.clone()))?;
+    let service_name: ServiceName =
+        name.as_str()
+            .try_into()
+            .map_err(|source| OpenError::ServiceName {
+                name: name.clone(),
+                source,
+            })?;
     let data = node
         .service_builder(&service_name)
         .publish_subscribe::<T>()
@@ -376,7 +348,10 @@ pub fn open_topic<T: Debug + ZeroCopySend + 'static>(
         .max_publishers(MAX_PUBLISHERS)
         .max_nodes(MAX_NODES)
         .open_or_create()
-        .map_err(|e| TransportError::iceoryx("open publish-subscribe service", &name, e))?;
+        .map_err(|source| OpenError::PublishSubscribe {
+            service: name.clone(),
+            source,
+        })?;
     let event = node
         .service_builder(&service_name)
         .event()
@@ -387,7 +362,10 @@ pub fn open_topic<T: Debug + ZeroCopySend + 'static>(
         .notifier_dropped_event(EventId::new(EVENT_PUBLISHER_DOWN))
         .notifier_dead_event(EventId::new(EVENT_PUBLISHER_DEAD))
         .open_or_create()
-        .map_err(|e| TransportError::iceoryx("open event service", &name, e))?;
+        .map_err(|source| OpenError::Event {
+            service: name.clone(),
+            source,
+        })?;
     Ok(TopicServices { name, data, event })
 }
 
@@ -447,7 +425,10 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> TopicPublisher<T> {
             .notifier_builder()
             .default_event_id(EventId::new(EVENT_SAMPLE))
             .create()
-            .map_err(|e| TransportError::iceoryx("create notifier", &services.name, e))?;
+            .map_err(|source| PortError::Notifier {
+                service: services.name.clone(),
+                source,
+            })?;
         Ok(Self {
             publisher,
             notifier,
@@ -463,21 +444,30 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> TopicPublisher<T> {
         self.services.data.dynamic_config().number_of_subscribers()
     }
 
-    fn send(&self, value: T) -> Result<usize, TransportError> {
+    fn send(&self, value: T) -> Result<usize, SendError> {
         let slot = self
             .publisher
             .loan_uninit()
-            .map_err(|e| TransportError::iceoryx("loan sample", &self.services.name, e))?;
+            .map_err(|source| SendError::Loan {
+                service: self.services.name.clone(),
+                source,
+            })?;
         slot.write_payload(value)
             .send()
-            .map_err(|e| TransportError::iceoryx("send sample", &self.services.name, e))
+            .map_err(|source| SendError::Send {
+                service: self.services.name.clone(),
+                source,
+            })
     }
 
-    fn notify(&self) -> Result<(), TransportError> {
+    fn notify(&self) -> Result<(), SendError> {
         self.notifier
             .notify()
             .map(|_| ())
-            .map_err(|e| TransportError::iceoryx("notify", &self.services.name, e))
+            .map_err(|source| SendError::Notify {
+                service: self.services.name.clone(),
+                source,
+            })
     }
 
     /// Writes one sample into a loaned shared-memory slot, sends it and notifies. `fill` may
@@ -489,18 +479,24 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> TopicPublisher<T> {
     /// got the sample than are registered, it is sent again (after a notification, so the late
     /// one wakes and connects) until all have it, for up to 2 s. Subscribers that already had
     /// it see a repeated `seq`, which they discard and count.
-    pub fn publish(&self, sample: T, fill: impl FnOnce(&mut T)) -> Result<usize, TransportError> {
+    pub fn publish(&self, sample: T, fill: impl FnOnce(&mut T)) -> Result<usize, SendError> {
         let mut value = sample;
         // loan first, so that `fill` (which stamps `publish_ns`) runs right before the send
         let slot = self
             .publisher
             .loan_uninit()
-            .map_err(|e| TransportError::iceoryx("loan sample", &self.services.name, e))?;
+            .map_err(|source| SendError::Loan {
+                service: self.services.name.clone(),
+                source,
+            })?;
         fill(&mut value);
         let mut delivered = slot
             .write_payload(value)
             .send()
-            .map_err(|e| TransportError::iceoryx("send sample", &self.services.name, e))?;
+            .map_err(|source| SendError::Send {
+                service: self.services.name.clone(),
+                source,
+            })?;
         if self.delivery == Delivery::Lossless && delivered < self.subscribers() {
             let registered = self.subscribers();
             if self.gave_up_at.get() != Some(registered) {
@@ -528,12 +524,15 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> TopicPublisher<T> {
 fn open_device_info(
     node: &Node<Ipc>,
     device: &str,
-) -> Result<(String, publish_subscribe::PortFactory<Ipc, DeviceInfo, ()>), TransportError> {
+) -> Result<(String, publish_subscribe::PortFactory<Ipc, DeviceInfo, ()>), OpenError> {
     let name = device_info_service_name(device);
-    let service_name: ServiceName = name
-        .as_str()
-        .try_into()
-        .map_err(|_| TransportError::ServiceName(name.clone()))?;
+    let service_name: ServiceName =
+        name.as_str()
+            .try_into()
+            .map_err(|source| OpenError::ServiceName {
+                name: name.clone(),
+                source,
+            })?;
     let service = node
         .service_builder(&service_name)
         .publish_subscribe::<DeviceInfo>()
@@ -545,7 +544,10 @@ fn open_device_info(
         .max_publishers(MAX_PUBLISHERS)
         .max_nodes(MAX_NODES)
         .open_or_create()
-        .map_err(|e| TransportError::iceoryx("open publish-subscribe service", &name, e))?;
+        .map_err(|source| OpenError::PublishSubscribe {
+            service: name.clone(),
+            source,
+        })?;
     Ok((name, service))
 }
 
@@ -571,15 +573,21 @@ impl DeviceInfoPublisher {
     }
 
     /// Sends `info` (it replaces what every subscriber holds).
-    pub fn publish(&self, info: &DeviceInfo) -> Result<(), TransportError> {
+    pub fn publish(&self, info: &DeviceInfo) -> Result<(), SendError> {
         let slot = self
             .publisher
             .loan_uninit()
-            .map_err(|e| TransportError::iceoryx("loan sample", &self.name, e))?;
+            .map_err(|source| SendError::Loan {
+                service: self.name.clone(),
+                source,
+            })?;
         slot.write_payload(*info)
             .send()
             .map(|_| ())
-            .map_err(|e| TransportError::iceoryx("send sample", &self.name, e))
+            .map_err(|source| SendError::Send {
+                service: self.name.clone(),
+                source,
+            })
     }
 }
 
@@ -598,7 +606,10 @@ impl DeviceInfoSubscriber {
             .subscriber_builder()
             .buffer_size(1)
             .create()
-            .map_err(|e| TransportError::iceoryx("create subscriber", &name, e))?;
+            .map_err(|source| PortError::Subscriber {
+                service: name.clone(),
+                source,
+            })?;
         Ok(Self {
             subscriber,
             name,
@@ -607,12 +618,15 @@ impl DeviceInfoSubscriber {
     }
 
     /// The newest information received since the last call, if any.
-    pub fn latest(&self) -> Result<Option<DeviceInfo>, TransportError> {
+    pub fn latest(&self) -> Result<Option<DeviceInfo>, ReceiveError> {
         let mut last = None;
-        while let Some(sample) = self
-            .subscriber
-            .receive()
-            .map_err(|e| TransportError::iceoryx("receive", &self.name, e))?
+        while let Some(sample) =
+            self.subscriber
+                .receive()
+                .map_err(|source| ReceiveError::Receive {
+                    service: self.name.clone(),
+                    source,
+                })?
         {
             last = Some(*sample.payload());
         }

@@ -334,12 +334,12 @@ impl IoxReceiver {
             .subscriber_builder()
             .buffer_size(buffer)
             .create()
-            .map_err(|e| anyhow::anyhow!("create subscriber: {e:?}"))?;
+            .context("create subscriber")?;
         let listener = hop2
             .event
             .listener_builder()
             .create()
-            .map_err(|e| anyhow::anyhow!("create listener: {e:?}"))?;
+            .context("create listener")?;
         Ok(Self {
             _node: node,
             sub,
@@ -352,10 +352,7 @@ impl IoxReceiver {
     /// Waits for the relay's publisher and attaches to its connection.
     fn attach(&self, inst: &mut Instance, relay: usize) -> Result<()> {
         wait_publisher(&self.hop2.data, inst, relay)?;
-        let _ = self
-            .sub
-            .receive()
-            .map_err(|e| anyhow::anyhow!("receive: {e:?}"))?;
+        let _ = self.sub.receive().context("receive")?;
         Ok(())
     }
 
@@ -364,10 +361,7 @@ impl IoxReceiver {
     fn receive(&self, c: &mut Collector, wake: Wake) -> Result<()> {
         let mut last = Instant::now();
         while !c.done() {
-            let got = self
-                .sub
-                .receive()
-                .map_err(|e| anyhow::anyhow!("receive: {e:?}"))?;
+            let got = self.sub.receive().context("receive")?;
             if let Some(s) = got {
                 let now = monotonic_ns();
                 let f = s.payload();
@@ -379,7 +373,7 @@ impl IoxReceiver {
                 Wake::Event => {
                     self.listener
                         .timed_wait(|_| {}, Duration::from_millis(100))
-                        .map_err(|e| anyhow::anyhow!("wait: {e:?}"))?;
+                        .context("wait")?;
                 }
                 Wake::Spin => std::hint::spin_loop(),
             }
@@ -547,17 +541,12 @@ pub fn cpu(kind: Kind, rate: f64, window: Duration) -> Result<Cpu> {
             let pids = (inst.proc(publisher).pid(), inst.proc(relay).pid());
             let mut received = 0u64;
             let r = measure(pids, settle, window, || {
-                while rx
-                    .sub
-                    .receive()
-                    .map_err(|e| anyhow::anyhow!("receive: {e:?}"))?
-                    .is_some()
-                {
+                while rx.sub.receive().context("receive")?.is_some() {
                     received += 1;
                 }
                 rx.listener
                     .timed_wait(|_| {}, Duration::from_millis(50))
-                    .map_err(|e| anyhow::anyhow!("wait: {e:?}"))?;
+                    .context("wait")?;
                 Ok(())
             })?;
             inst.proc(publisher).ensure_running()?;
@@ -700,11 +689,7 @@ pub fn replay(kind: Kind, file: &std::path::Path, expected: u64) -> Result<Repla
             let mut seq_ok = true;
             while received < expected && t_spawn.elapsed() < timeout {
                 let mut any = false;
-                while let Some(s) = rx
-                    .sub
-                    .receive()
-                    .map_err(|e| anyhow::anyhow!("receive: {e:?}"))?
-                {
+                while let Some(s) = rx.sub.receive().context("receive")? {
                     seq_ok &= s.payload().seq == received;
                     received += 1;
                     any = true;
@@ -718,7 +703,7 @@ pub fn replay(kind: Kind, file: &std::path::Path, expected: u64) -> Result<Repla
                     }
                     rx.listener
                         .timed_wait(|_| {}, Duration::from_millis(50))
-                        .map_err(|e| anyhow::anyhow!("wait: {e:?}"))?;
+                        .context("wait")?;
                 }
             }
             inst.proc(publisher).wait_success(Duration::from_secs(10))?;

@@ -101,7 +101,7 @@ pub struct Hop<T: Debug + ZeroCopySend + 'static> {
 pub fn hop<T: Debug + ZeroCopySend + 'static>(node: &Node<Ipc>, name: &str) -> Result<Hop<T>> {
     let service_name: ServiceName = name
         .try_into()
-        .map_err(|e| anyhow::anyhow!("service name {name}: {e:?}"))?;
+        .with_context(|| format!("service name {name}"))?;
     let data = node
         .service_builder(&service_name)
         .publish_subscribe::<T>()
@@ -113,7 +113,7 @@ pub fn hop<T: Debug + ZeroCopySend + 'static>(node: &Node<Ipc>, name: &str) -> R
         .max_publishers(MAX_PUBLISHERS)
         .max_nodes(MAX_NODES)
         .open_or_create()
-        .map_err(|e| anyhow::anyhow!("opening {name}: {e:?}"))?;
+        .with_context(|| format!("opening {name}"))?;
     let event = node
         .service_builder(&service_name)
         .event()
@@ -121,7 +121,7 @@ pub fn hop<T: Debug + ZeroCopySend + 'static>(node: &Node<Ipc>, name: &str) -> R
         .max_listeners(MAX_SUBSCRIBERS)
         .max_nodes(MAX_NODES)
         .open_or_create()
-        .map_err(|e| anyhow::anyhow!("opening event {name}: {e:?}"))?;
+        .with_context(|| format!("opening event {name}"))?;
     Ok(Hop { data, event })
 }
 
@@ -143,13 +143,13 @@ fn publisher<T: Debug + ZeroCopySend + 'static>(
         .max_loaned_samples(2)
         .backpressure_strategy(strategy)
         .create()
-        .map_err(|e| anyhow::anyhow!("create publisher: {e:?}"))?;
+        .context("create publisher")?;
     let n = hop
         .event
         .notifier_builder()
         .default_event_id(EventId::new(0))
         .create()
-        .map_err(|e| anyhow::anyhow!("create notifier: {e:?}"))?;
+        .context("create notifier")?;
     Ok((p, n))
 }
 
@@ -187,21 +187,15 @@ fn iox_pub(t: &TransportConfig, args: &RoleArgs, stop: &AtomicBool) -> Result<()
     let mut i = 0u64;
     while !stop.load(Ordering::Relaxed) && (args.count == 0 || i < args.count) {
         pace(start, i, args.rate);
-        let slot = publisher
-            .loan_uninit()
-            .map_err(|e| anyhow::anyhow!("loan: {e:?}"))?;
+        let slot = publisher.loan_uninit().context("loan")?;
         let sample = RawImuSample {
             seq: i,
             session,
             publish_ns: monotonic_ns(),
             ..Default::default()
         };
-        slot.write_payload(sample)
-            .send()
-            .map_err(|e| anyhow::anyhow!("send: {e:?}"))?;
-        notifier
-            .notify()
-            .map_err(|e| anyhow::anyhow!("notify: {e:?}"))?;
+        slot.write_payload(sample).send().context("send")?;
+        notifier.notify().context("notify")?;
         i += 1;
     }
     Ok(())
@@ -217,25 +211,20 @@ fn iox_relay(t: &TransportConfig, args: &RoleArgs, stop: &AtomicBool) -> Result<
         .subscriber_builder()
         .buffer_size(args.buffer)
         .create()
-        .map_err(|e| anyhow::anyhow!("create subscriber: {e:?}"))?;
+        .context("create subscriber")?;
     let listener = hop1
         .event
         .listener_builder()
         .create()
-        .map_err(|e| anyhow::anyhow!("create listener: {e:?}"))?;
+        .context("create listener")?;
     let (publisher, notifier) = publisher(&hop2, args.lossless)?;
     let mut relayed = 0u64;
     let drain = || -> Result<u64> {
         let mut n = 0;
-        while let Some(s) = subscriber
-            .receive()
-            .map_err(|e| anyhow::anyhow!("receive: {e:?}"))?
-        {
+        while let Some(s) = subscriber.receive().context("receive")? {
             let raw = *s.payload();
             drop(s);
-            let slot = publisher
-                .loan_uninit()
-                .map_err(|e| anyhow::anyhow!("loan: {e:?}"))?;
+            let slot = publisher.loan_uninit().context("loan")?;
             let out = FilteredImuSample {
                 seq: raw.seq,
                 session: raw.session,
@@ -243,12 +232,8 @@ fn iox_relay(t: &TransportConfig, args: &RoleArgs, stop: &AtomicBool) -> Result<
                 publish_ns: monotonic_ns(),
                 ..Default::default()
             };
-            slot.write_payload(out)
-                .send()
-                .map_err(|e| anyhow::anyhow!("send: {e:?}"))?;
-            notifier
-                .notify()
-                .map_err(|e| anyhow::anyhow!("notify: {e:?}"))?;
+            slot.write_payload(out).send().context("send")?;
+            notifier.notify().context("notify")?;
             n += 1;
         }
         Ok(n as u64)
@@ -279,17 +264,15 @@ fn iox_relay(t: &TransportConfig, args: &RoleArgs, stop: &AtomicBool) -> Result<
     let waitset = WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Ipc>()
-        .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
-    let _g1 = waitset
-        .attach_notification(&listener)
-        .map_err(|e| anyhow::anyhow!("attach: {e:?}"))?;
+        .context("waitset")?;
+    let _g1 = waitset.attach_notification(&listener).context("attach")?;
     let _g2 = waitset
         .attach_interval(Duration::from_millis(100))
-        .map_err(|e| anyhow::anyhow!("attach: {e:?}"))?;
+        .context("attach")?;
     while !stop.load(Ordering::Relaxed) && !done(relayed) {
         waitset
             .wait_and_process_once(|_| CallbackProgression::Continue)
-            .map_err(|e| anyhow::anyhow!("wait: {e:?}"))?;
+            .context("wait")?;
         let _ = listener.try_wait(|_| {});
         relayed += drain()?;
     }

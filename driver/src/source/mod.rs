@@ -6,9 +6,30 @@ pub mod replay;
 pub mod serial;
 pub mod sim;
 
+use crate::device::DeviceError;
 use mti_schemas::RawImuSample;
 use std::collections::BTreeMap;
 use std::sync::atomic::AtomicBool;
+use thiserror::Error;
+
+/// Why a source could not open or stopped with an error.
+#[derive(Debug, Error)]
+pub enum SourceError {
+    /// The serial device failed.
+    #[error(transparent)]
+    Device(#[from] DeviceError),
+    /// The recording to replay could not be read.
+    #[error("reading the recording {path}: {source}")]
+    Recording {
+        /// The recording.
+        path: String,
+        /// What the reader found.
+        source: mti_recording::RecordingError,
+    },
+    /// The recording holds no raw sample.
+    #[error("{0}: no raw samples to replay")]
+    EmptyRecording(String),
+}
 
 /// A sample with what only some sources know.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -25,7 +46,7 @@ pub struct SourceSample {
 pub trait Source {
     /// Waits for and returns the next sample; `None` when the source is finished or `stop`
     /// was raised while waiting.
-    fn next_sample(&mut self, stop: &AtomicBool) -> anyhow::Result<Option<SourceSample>>;
+    fn next_sample(&mut self, stop: &AtomicBool) -> Result<Option<SourceSample>, SourceError>;
 
     /// What the source knows of its device, for a recording's metadata: `device_id`,
     /// `product_code`, `firmware`, … (nothing by default).

@@ -9,8 +9,7 @@
 //! how often and by how much is logged (`fell_behind`, `behind_ms`).
 
 use super::sim::sleep_until;
-use super::{Source, SourceSample};
-use anyhow::{Context, Result, bail};
+use super::{Source, SourceError, SourceSample};
 use mti_recording::RawStream;
 use mti_schemas::RawImuSample;
 use mti_schemas::time::monotonic_ns;
@@ -68,9 +67,17 @@ impl ReplaySource {
     /// Loads the `raw` channel of `device` (or of the first device) from `path`.
     /// The file's CRCs are checked before this returns; a message that does not decode later
     /// ends the replay with an error.
-    pub fn open(path: &Path, device: Option<&str>, speed: Speed, looping: bool) -> Result<Self> {
-        let stream = mti_recording::stream_raw(path, device)
-            .with_context(|| format!("reading the recording {}", path.display()))?;
+    pub fn open(
+        path: &Path,
+        device: Option<&str>,
+        speed: Speed,
+        looping: bool,
+    ) -> Result<Self, SourceError> {
+        let stream =
+            mti_recording::stream_raw(path, device).map_err(|source| SourceError::Recording {
+                path: path.display().to_string(),
+                source,
+            })?;
         let expected = stream.expected().unwrap_or(0);
         let mut source = Self::new(Vec::new(), speed, looping);
         source
@@ -86,7 +93,7 @@ impl ReplaySource {
         source.from = Some(path.display().to_string());
         source.stream = Some(stream);
         if !source.load_more()? {
-            bail!("{}: no raw samples to replay", path.display());
+            return Err(SourceError::EmptyRecording(path.display().to_string()));
         }
         Ok(source)
     }
@@ -123,7 +130,7 @@ impl ReplaySource {
     }
 
     /// Takes the next non-empty batch of the file; false at its end.
-    fn load_more(&mut self) -> Result<bool> {
+    fn load_more(&mut self) -> Result<bool, SourceError> {
         while let Some(stream) = self.stream.as_mut() {
             match stream.next() {
                 Some(Ok(batch)) if batch.is_empty() => continue,
@@ -131,7 +138,12 @@ impl ReplaySource {
                     self.samples.extend_from_slice(&batch);
                     return Ok(true);
                 }
-                Some(Err(e)) => return Err(e).context("reading the recording"),
+                Some(Err(source)) => {
+                    return Err(SourceError::Recording {
+                        path: self.from.clone().unwrap_or_default(),
+                        source,
+                    });
+                }
                 None => self.stream = None,
             }
         }
@@ -153,7 +165,7 @@ impl Source for ReplaySource {
         m
     }
 
-    fn next_sample(&mut self, stop: &AtomicBool) -> Result<Option<SourceSample>> {
+    fn next_sample(&mut self, stop: &AtomicBool) -> Result<Option<SourceSample>, SourceError> {
         if self.index >= self.samples.len() && self.stream.is_some() {
             self.load_more()?;
         }

@@ -430,7 +430,10 @@ impl Source for SerialSource {
         m
     }
 
-    fn next_sample(&mut self, stop: &AtomicBool) -> anyhow::Result<Option<SourceSample>> {
+    fn next_sample(
+        &mut self,
+        stop: &AtomicBool,
+    ) -> Result<Option<SourceSample>, super::SourceError> {
         loop {
             if let Some(s) = self.pending.pop_front() {
                 return Ok(Some(s));

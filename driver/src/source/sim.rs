@@ -91,7 +91,10 @@ impl Source for SimSource {
         ])
     }
 
-    fn next_sample(&mut self, stop: &AtomicBool) -> anyhow::Result<Option<SourceSample>> {
+    fn next_sample(
+        &mut self,
+        stop: &AtomicBool,
+    ) -> Result<Option<SourceSample>, super::SourceError> {
         let due = self.start_ns + (self.index as f64 * self.period_ns) as u64;
         if !sleep_until(due, stop) {
             return Ok(None);
