@@ -43,7 +43,9 @@ use iceoryx2::prelude::Node;
 use mti_schemas::config::{ClientConfig, TransportConfig};
 use mti_schemas::names::validate_device;
 use mti_schemas::{FilteredImuSample, RawImuSample};
-use mti_transport::{DeviceInfoSubscriber, Ipc, TransportError, create_node, iceoryx_config};
+use mti_transport::{
+    DeviceInfoSubscriber, Ipc, StatsSubscriber, TransportError, create_node, iceoryx_config,
+};
 use thiserror::Error;
 
 /// Why a client operation failed.
@@ -128,6 +130,15 @@ impl Client {
     /// code, firmware, port, rate …), repeated by the driver once a second.
     pub fn subscribe_device_info(&self) -> Result<DeviceInfoSubscriber, ClientError> {
         Ok(DeviceInfoSubscriber::create(&self.node, &self.device)?)
+    }
+
+    /// Subscribes to `mti/<device>/stats`, the driver's counters (published, lost frames,
+    /// decoder counts, reconnects, session), sent by the driver once a second and as it stops.
+    pub fn subscribe_stats(&self) -> Result<StatsSubscriber, ClientError> {
+        Ok(StatsSubscriber::create(
+            &self.node,
+            &mti_schemas::names::stats_service_name(&self.device),
+        )?)
     }
 
     /// Subscribes to the topic of sample type `T`. Works before the publisher exists: the

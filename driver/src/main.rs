@@ -11,6 +11,7 @@ use mti_driver::source::Source;
 use mti_driver::source::replay::{ReplaySource, Speed};
 use mti_driver::source::serial::{SerialSettings, SerialSource};
 use mti_driver::source::sim::SimSource;
+use mti_driver::stats::StatsReporter;
 use mti_recording::{ImuCovariance, ImuTruth, Recorder};
 use mti_schemas::RawImuSample;
 use mti_schemas::device_info::DeviceInfo;
@@ -354,6 +355,8 @@ fn run(cli: Cli) -> Result<()> {
         DeviceInfoPublisher::create(&node, &cli.device)
             .with_context(|| format!("publishing mti/{}/device", cli.device))?,
     );
+    let mut stats = StatsReporter::create(&node, &cli.device)
+        .with_context(|| format!("publishing mti/{}/stats", cli.device))?;
     let mut source: Box<dyn Source> = match driver.source {
         SourceKind::Sim => {
             let seed = driver.seed.unwrap_or_else(rand::random);
@@ -416,17 +419,29 @@ fn run(cli: Cli) -> Result<()> {
         }
     }
 
+    stats.tick(publisher.session(), source.as_ref());
     let mut last_report = Instant::now();
     let mut since_report = 0u64;
-    while let Some(sample) = source.next_sample(&stop)? {
+    // the loop's outcome, so that the final counters are sent however it ends
+    let outcome: Result<()> = loop {
+        let sample = match source.next_sample(&stop) {
+            Ok(Some(sample)) => sample,
+            Ok(None) => break Ok(()),
+            Err(e) => break Err(e.into()),
+        };
         if sample.new_session {
+            stats.new_session();
             publisher.new_session();
             tracing::info!(
                 session = format!("{:016x}", publisher.session()),
                 "new pass, new session"
             );
         }
-        let published = publisher.publish(sample.raw)?;
+        let published = match publisher.publish(sample.raw) {
+            Ok(published) => published,
+            Err(e) => break Err(e.into()),
+        };
+        stats.published();
         // after the sample: a new session is described at once
         announcer.announce(
             sample.new_session,
@@ -434,12 +449,15 @@ fn run(cli: Cli) -> Result<()> {
             &driver,
             source.as_ref(),
         );
-        if let Some(rec) = recorder.as_mut() {
-            record(rec, &published, sample.truth.as_ref())?;
+        stats.tick(publisher.session(), source.as_ref());
+        if let Some(rec) = recorder.as_mut()
+            && let Err(e) = record(rec, &published, sample.truth.as_ref())
+        {
+            break Err(e);
         }
         since_report += 1;
         if cli.count.is_some_and(|n| publisher.published() >= n) {
-            break;
+            break Ok(());
         }
         if last_report.elapsed() >= Duration::from_secs(10) {
             let rate = since_report as f64 / last_report.elapsed().as_secs_f64();
@@ -451,7 +469,9 @@ fn run(cli: Cli) -> Result<()> {
             last_report = Instant::now();
             since_report = 0;
         }
-    }
+    };
+    stats.finish(publisher.session(), source.as_ref());
+    outcome?;
     tracing::info!(published = publisher.published(), "stopped");
     if let Some(rec) = recorder {
         let counts = rec.finish().context("finishing the recording")?;

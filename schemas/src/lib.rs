@@ -1,5 +1,6 @@
 //! The contract between the mti-shm processes: the sample types that live in shared memory
-//! ([`RawImuSample`], [`FilteredImuSample`], [`device_info::DeviceInfo`]), their flags and
+//! ([`RawImuSample`], [`FilteredImuSample`], [`device_info::DeviceInfo`],
+//! [`stats::DriverStats`]), their flags and
 //! [`Algorithm`] codes, the service names, the host clocks of every stamp, and the shared
 //! sections of the configuration ([`config::TransportConfig`], [`config::ClientConfig`]).
 //!
@@ -12,6 +13,7 @@ pub mod device_info;
 pub mod flags;
 pub mod names;
 pub mod sample;
+pub mod stats;
 pub mod time;
 
 pub use algorithm::Algorithm;

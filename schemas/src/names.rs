@@ -67,6 +67,12 @@ pub fn device_info_service_name(device: &str) -> String {
     format!("mti/{device}/device")
 }
 
+/// The iceoryx2 service name of a driver's counters ([`crate::stats::DriverStats`]):
+/// `mti/<device>/stats`.
+pub fn stats_service_name(device: &str) -> String {
+    format!("mti/{device}/stats")
+}
+
 /// The MCAP topic of a device's channel: `/mti/<device>/<channel>` (`raw`, `filtered`, `imu`,
 /// `truth`).
 pub fn mcap_topic(device: &str, channel: &str) -> String {
@@ -85,6 +91,7 @@ mod tests {
             "mti/left-wing/filtered"
         );
         assert_eq!(mcap_topic("imu0", "imu"), "/mti/imu0/imu");
+        assert_eq!(stats_service_name("imu0"), "mti/imu0/stats");
     }
 
     #[test]

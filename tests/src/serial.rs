@@ -1,108 +1,27 @@
 //! The serial path under test: the device emulator (`mti-driver emulate`) on a
 //! pseudo-terminal, the serial driver (`mti-driver --source serial`) on its slave, and a
 //! client of `mti/imu0/raw` in the test process; the emulator's `--log-sent` record of every
-//! frame it produced, and the counters the two processes log.
+//! frame it produced ([`Sent`]), the driver's counters from `mti/imu0/stats`, and the
+//! counters the emulator logs.
 
 use crate::{Instance, Proc};
 use anyhow::{Context, Result, ensure};
 use mti_schemas::RawImuSample;
+use mti_schemas::stats::DriverStats;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 /// How long the emulator may take to create its pty link, and a stopped process to exit.
 const START_STOP_TIMEOUT: Duration = Duration::from_secs(5);
 
-/// One frame the emulator produced: a line of its `--log-sent` file, with the frame's fate.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct Sent {
-    /// The frame's PacketCounter.
-    pub pc: u16,
-    /// The frame's SampleTimeFine, in ticks of 100 µs.
-    pub stf: u32,
-    /// The true sample instant, `CLOCK_MONOTONIC` ns (the stamp the driver should give).
-    pub t_ns: u64,
-    /// Written damaged: the checksum (or header) fails.
-    pub corrupted: bool,
-    /// Not written at all.
-    pub dropped: bool,
-    /// Written with one byte deleted.
-    pub byte_dropped: bool,
-    /// Produced while unplugged, in flight when the cable was pulled, or after a replug
-    /// before the host set the device up again: never reached the host.
-    pub unplugged: bool,
-    /// Lost on the line: bytes the pty did not take, or sent while the host's port ran at
-    /// another speed.
-    pub line_dropped: bool,
-    /// Bytes of random garbage written before the frame.
-    pub garbage: u64,
-    /// Bytes of a false preamble written before the frame.
-    pub false_preamble: u64,
-    /// The byte offset the frame's write was cut in two at (0: written whole).
-    pub split: u64,
-    /// Bytes a conforming decoder skips while it reads this write (and what it resolves of
-    /// the ones before).
-    pub skipped_bytes: u64,
-    /// Bad checksums a conforming decoder counts on this write.
-    pub bad_checksums: u64,
-    /// Bad headers a conforming decoder counts on this write.
-    pub bad_headers: u64,
-    /// The emulator stopped before the host read it.
-    pub unread: bool,
-}
+/// One frame the emulator produced (a line of its `--log-sent` file), with the frame's fate:
+/// the emulator's own type.
+pub use mti_driver::emulator::SentFrame as Sent;
 
-impl Sent {
-    /// Reached the host intact: a conforming driver publishes it.
-    pub fn clean(&self) -> bool {
-        !(self.corrupted
-            || self.dropped
-            || self.byte_dropped
-            || self.unplugged
-            || self.line_dropped)
-    }
-
-    /// What a conforming decoder counts for this write: bytes skipped, bad checksums, bad
-    /// headers.
-    pub fn counts(&self) -> [u64; 3] {
-        [self.skipped_bytes, self.bad_checksums, self.bad_headers]
-    }
-}
-
-/// Reads the emulator's `--log-sent` file (one JSON object a line); a line without every
-/// field, or with a number out of range, is an error naming the line.
+/// Reads the emulator's `--log-sent` file; a line that is not a whole [`Sent`] is an error
+/// naming the line.
 pub fn read_sent(path: &Path) -> Result<Vec<Sent>> {
-    let text = std::fs::read_to_string(path).context("reading the sent-frames log")?;
-    text.lines()
-        .enumerate()
-        .map(|(i, l)| {
-            let v: serde_json::Value =
-                serde_json::from_str(l).with_context(|| format!("log line {}: {l}", i + 1))?;
-            let u = |k: &str| {
-                v[k].as_u64()
-                    .with_context(|| format!("log line {}: no number {k}: {l}", i + 1))
-            };
-            let b = |k: &str| {
-                v[k].as_bool()
-                    .with_context(|| format!("log line {}: no bool {k}: {l}", i + 1))
-            };
-            Ok(Sent {
-                pc: u16::try_from(u("pc")?)?,
-                stf: u32::try_from(u("stf")?)?,
-                t_ns: u("t_ns")?,
-                corrupted: b("corrupted")?,
-                dropped: b("dropped")?,
-                byte_dropped: b("byte_dropped")?,
-                unplugged: b("unplugged")?,
-                line_dropped: b("line_dropped")?,
-                garbage: u("garbage")?,
-                false_preamble: u("false_preamble")?,
-                split: u("split")?,
-                skipped_bytes: u("skipped_bytes")?,
-                bad_checksums: u("bad_checksums")?,
-                bad_headers: u("bad_headers")?,
-                unread: b("unread")?,
-            })
-        })
-        .collect()
+    Ok(mti_driver::emulator::read_sent_log(path)?)
 }
 
 /// Starts `mti-driver emulate --pty <instance dir>/tty` plus `args` in `inst`, and waits up
@@ -174,6 +93,8 @@ pub struct Run {
     pub emulator_log: String,
     /// The last device information the driver published on `mti/imu0/device`, as a map.
     pub device_info: Option<std::collections::BTreeMap<String, String>>,
+    /// The driver's final counters, from `mti/imu0/stats` (the sample it sent as it stopped).
+    pub stats: DriverStats,
 }
 
 /// In a fresh [`Instance`]: starts the emulator (`--log-sent`, `--seed`, then
@@ -189,6 +110,8 @@ pub fn run(setup: &Setup) -> Result<Run> {
     let client = inst.client()?;
     let mut sub = client.subscribe_raw()?;
     let device = client.subscribe_device_info()?;
+    let stats = client.subscribe_stats()?;
+    let mut last_stats = None;
     let mut device_info = None;
     if setup.every_published {
         // Record what was published, even a sample with a non-finite value.
@@ -206,6 +129,10 @@ pub fn run(setup: &Setup) -> Result<Run> {
         if let Some(info) = device.latest()? {
             device_info = Some(info.metadata()?);
         }
+        // (a subscriber connects to the publisher as it receives)
+        if let Some(s) = stats.latest()? {
+            last_stats = Some(s);
+        }
         if let Some((at, len)) = stall
             && t0.elapsed().as_secs_f64() >= at
         {
@@ -216,6 +143,15 @@ pub fn run(setup: &Setup) -> Result<Run> {
         }
     }
     stop(&mut drv)?;
+    // the last counters the driver sent: those of its exit
+    if let Some(s) = stats.latest()? {
+        last_stats = Some(s);
+    }
+    let stats = last_stats.context("the driver sent no counters on mti/imu0/stats")?;
+    ensure!(
+        stats.stopped == 1,
+        "the driver's last counters are not its final ones: {stats:?}"
+    );
     if setup.every_published {
         while let Some(s) = sub.try_recv()? {
             samples.push(*s);
@@ -228,6 +164,7 @@ pub fn run(setup: &Setup) -> Result<Run> {
         driver_log: drv.log_text(),
         emulator_log: emulator.log_text(),
         device_info,
+        stats,
     })
 }
 
@@ -240,15 +177,9 @@ fn number_after(line: &str, pat: &str) -> Option<u64> {
         .ok()
 }
 
-/// The number after `key=` in the last line of `log` that has one (a periodic or final
-/// counter line).
-pub fn logged(log: &str, key: &str) -> Option<u64> {
-    let pat = format!("{key}=");
-    log.lines().rev().find_map(|l| number_after(l, &pat))
-}
-
 /// The number after ` key=` in the last line of `log` that holds `marker`; an error if there
-/// is no such line, or it has no such number.
+/// is no such line, or it has no such number. Only for the emulator's final counts, which it
+/// has no service for yet; the driver's are on `mti/imu0/stats` ([`Run::stats`]).
 pub fn count_in(log: &str, marker: &str, key: &str) -> Result<u64> {
     let line = log
         .lines()
@@ -260,11 +191,6 @@ pub fn count_in(log: &str, marker: &str, key: &str) -> Result<u64> {
     number_after(line, &pat).with_context(|| format!("{key} is not a number in: {line}"))
 }
 
-/// The number after ` key=` in the driver's final `serial source stopped` line.
-pub fn final_count(log: &str, key: &str) -> Result<u64> {
-    count_in(log, "serial source stopped", key)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -274,11 +200,9 @@ mod tests {
         let log = "stats lost_frames=3 bad_checksums=1\n\
                    serial source stopped lost_frames=7 reconnects=2\n\
                    late lost_frames=x\n";
-        assert_eq!(logged(log, "lost_frames"), Some(7));
-        assert_eq!(logged(log, "bad_checksums"), Some(1));
-        assert_eq!(logged(log, "bad_headers"), None);
-        assert_eq!(final_count(log, "reconnects")?, 2);
-        assert!(final_count(log, "bad_checksums").is_err());
+        assert_eq!(count_in(log, "serial source stopped", "reconnects")?, 2);
+        assert!(count_in(log, "serial source stopped", "bad_checksums").is_err());
+        assert_eq!(count_in(log, "stats", "bad_checksums")?, 1);
         assert!(count_in(log, "late", "lost_frames").is_err());
         assert!(count_in(log, "no such line", "lost_frames").is_err());
         Ok(())

@@ -9,7 +9,7 @@
 use anyhow::{Context, Result};
 use mti_schemas::RawImuSample;
 use mti_tests::Instance;
-use mti_tests::serial::{self, Run, Sent, logged, spawn_driver, spawn_emulator};
+use mti_tests::serial::{self, Run, Sent, spawn_driver, spawn_emulator};
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -122,7 +122,7 @@ fn no_loss_and_stamps(rate: u32, burst_ms: u32, settle_s: f64, limit_ns: f64) ->
         );
         assert!(w[1].stamp_ns > w[0].stamp_ns);
     }
-    assert_eq!(logged(&r.driver_log, "lost_frames"), Some(0));
+    assert_eq!(r.stats.lost_frames, 0);
     // Every frame the emulator sent between the first and last sample arrived.
     let first = s[0].sample_time_fine as u32;
     let last = s[s.len() - 1].sample_time_fine as u32;
@@ -290,15 +290,14 @@ fn corrupted_and_dropped_frames_are_counted_and_the_rest_published() -> Result<(
     for w in s.windows(2) {
         assert_eq!(w[1].seq, w[0].seq + 1);
     }
-    let lost = logged(&r.driver_log, "lost_frames").context("no lost_frames in the log")?;
+    let lost = r.stats.lost_frames;
     let counter_gaps: u64 = s
         .windows(2)
         .map(|w| w[1].packet_counter - w[0].packet_counter - 1)
         .sum();
     assert_eq!(counter_gaps, bad, "PacketCounter gaps vs faults injected");
     assert_eq!(lost, bad, "lost_frames vs faults injected");
-    let bad_sums = logged(&r.driver_log, "bad_checksums").unwrap_or(0)
-        + logged(&r.driver_log, "bad_headers").unwrap_or(0);
+    let bad_sums = r.stats.bad_checksums + r.stats.bad_headers;
     assert!(bad_sums > 0);
     assert!(!r.driver_log.contains("panicked"));
     eprintln!(
@@ -343,7 +342,7 @@ fn an_unplugged_device_is_reopened_and_the_gap_is_counted() -> Result<()> {
         missing >= unplugged,
         "{missing} missing < {unplugged} unplugged"
     );
-    assert_eq!(logged(&r.driver_log, "lost_frames"), Some(missing));
+    assert_eq!(r.stats.lost_frames, missing);
     // The device returned with the first frame produced after the unplugged ones.
     let back = r
         .sent

@@ -17,7 +17,7 @@
 //! unplug/replug loop with the line faults on for 18 s. About 25 s each, run side by side.
 
 use anyhow::{Context, Result, bail, ensure};
-use mti_tests::serial::{self, Run, Sent, count_in, final_count};
+use mti_tests::serial::{self, Run, Sent, count_in};
 use std::collections::{BTreeSet, HashMap};
 
 /// Starts the emulator (seed `seed`, `emu` options) and the driver at 921600 Bd and `rate`
@@ -139,7 +139,7 @@ fn check_matrix(r: &Run) -> Result<Matrix> {
         gaps == lost,
         "PacketCounter gaps {gaps} vs {lost} frames lost"
     );
-    let lost_frames = final_count(&r.driver_log, "lost_frames")?;
+    let lost_frames = r.stats.lost_frames;
     ensure!(
         lost_frames == lost,
         "driver lost_frames {lost_frames} vs {lost} frames not clean"
@@ -164,13 +164,14 @@ fn sum(frames: &[Sent]) -> [u64; 3] {
     })
 }
 
-/// The driver's decoder counts: bytes skipped, bad checksums, bad headers.
-fn driver_counts(log: &str) -> Result<[u64; 3]> {
-    Ok([
-        final_count(log, "bytes_skipped")?,
-        final_count(log, "bad_checksums")?,
-        final_count(log, "bad_headers")?,
-    ])
+/// The driver's decoder counts from `mti/imu0/stats`: bytes skipped, bad checksums, bad
+/// headers.
+fn driver_counts(r: &Run) -> [u64; 3] {
+    [
+        r.stats.bytes_skipped,
+        r.stats.bad_checksums,
+        r.stats.bad_headers,
+    ]
 }
 
 /// Bytes of the longest frame the fault tests write (their MTData2 frames are 77 bytes).
@@ -202,7 +203,7 @@ fn check_counts_exact(r: &Run, m: &Matrix, period_ticks: u32) -> Result<[u64; 3]
     let before = sum(&r.sent[..start]);
     // Frames from before the set-up: their bytes, and replies' settling bytes, may count.
     let slack = if start > 0 { [1024, 16, 16] } else { [0; 3] };
-    let got = driver_counts(&r.driver_log)?;
+    let got = driver_counts(r);
     // A host that did not read in time loses bytes on the line (the pty's 20 KiB filled up:
     // a driver held off the CPU for about half a second). What it then skipped cannot be
     // predicted: the lost writes' own counts never happen, the write after each may have
@@ -496,7 +497,7 @@ fn an_unplug_loop_with_line_faults_loses_only_what_the_log_explains() -> Result<
          s, for {for_s} s, over 18 s)",
         outages.len()
     );
-    let reconnects = final_count(&r.driver_log, "reconnects")?;
+    let reconnects = r.stats.reconnects;
     ensure!(
         reconnects == outages.len() as u64,
         "driver reconnects {reconnects} vs {} outages",
@@ -540,7 +541,7 @@ fn an_unplug_loop_with_line_faults_loses_only_what_the_log_explains() -> Result<
         .copied()
         .collect();
     let lo = sum(&through);
-    let got = driver_counts(&r.driver_log)?;
+    let got = driver_counts(&r);
     for (k, name) in ["bytes_skipped", "bad_checksums", "bad_headers"]
         .iter()
         .enumerate()

@@ -15,8 +15,10 @@ use mti_transport::{
     Delivery, OpenError, PortError, TopicPublisher, TransportError, create_node, iceoryx_config,
 };
 
-/// `RawImuSample` as an older build laid it out: fewer fields, another size.
+/// `RawImuSample` under its type name as a build with another layout has it: fewer fields,
+/// another size.
 #[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[type_name("mti.RawImuSample.v1")]
 #[repr(C)]
 struct OldRawImuSample {
     seq: u64,

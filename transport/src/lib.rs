@@ -20,6 +20,7 @@ use iceoryx2::service::port_factory::{event, publish_subscribe};
 use mti_schemas::config::TransportConfig;
 use mti_schemas::device_info::DeviceInfo;
 use mti_schemas::names::{Topic, device_info_service_name, service_name};
+use mti_schemas::stats::DriverStats;
 use std::fmt::Debug;
 
 mod error;
@@ -518,24 +519,20 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> TopicPublisher<T> {
     }
 }
 
-/// Opens (or creates) a device's information service `mti/<device>/device`: safe overflow, a
-/// queue of one and a history of one, so a subscriber always holds the latest and one that
-/// comes late gets it when the publisher next sends (the driver sends once a second).
-fn open_device_info(
+/// Opens (or creates) a latest-value service (`mti/<device>/device`, `mti/<device>/stats`):
+/// safe overflow, a queue of one and a history of one, so a subscriber always holds the latest
+/// and one that comes late gets it when the publisher next sends (the driver sends once a
+/// second).
+fn open_latest<T: Debug + ZeroCopySend + 'static>(
     node: &Node<Ipc>,
-    device: &str,
-) -> Result<(String, publish_subscribe::PortFactory<Ipc, DeviceInfo, ()>), OpenError> {
-    let name = device_info_service_name(device);
-    let service_name: ServiceName =
-        name.as_str()
-            .try_into()
-            .map_err(|source| OpenError::ServiceName {
-                name: name.clone(),
-                source,
-            })?;
-    let service = node
-        .service_builder(&service_name)
-        .publish_subscribe::<DeviceInfo>()
+    name: &str,
+) -> Result<publish_subscribe::PortFactory<Ipc, T, ()>, OpenError> {
+    let service_name: ServiceName = name.try_into().map_err(|source| OpenError::ServiceName {
+        name: name.to_owned(),
+        source,
+    })?;
+    node.service_builder(&service_name)
+        .publish_subscribe::<T>()
         .enable_safe_overflow(true)
         .subscriber_max_buffer_size(1)
         .subscriber_max_borrowed_samples(1)
@@ -545,35 +542,35 @@ fn open_device_info(
         .max_nodes(MAX_NODES)
         .open_or_create()
         .map_err(|source| OpenError::PublishSubscribe {
-            service: name.clone(),
+            service: name.to_owned(),
             source,
-        })?;
-    Ok((name, service))
+        })
 }
 
-/// The driver's end of `mti/<device>/device`.
-pub struct DeviceInfoPublisher {
-    publisher: iceoryx2::port::publisher::Publisher<Ipc, DeviceInfo, ()>,
+/// The one publisher of a latest-value service: each sample replaces what every subscriber
+/// holds.
+pub struct LatestPublisher<T: Debug + ZeroCopySend + 'static> {
+    publisher: iceoryx2::port::publisher::Publisher<Ipc, T, ()>,
     name: String,
-    _service: publish_subscribe::PortFactory<Ipc, DeviceInfo, ()>,
+    _service: publish_subscribe::PortFactory<Ipc, T, ()>,
 }
 
-impl DeviceInfoPublisher {
-    /// Creates the publisher of `device`'s information.
-    pub fn create(node: &Node<Ipc>, device: &str) -> Result<Self, TransportError> {
-        let (name, service) = open_device_info(node, device)?;
-        let publisher = sole_publisher(node, &name, &service, || {
+impl<T: Debug + ZeroCopySend + Copy + 'static> LatestPublisher<T> {
+    /// Creates the publisher of the service `name` (refused while another process has it).
+    pub fn create(node: &Node<Ipc>, name: &str) -> Result<Self, TransportError> {
+        let service = open_latest::<T>(node, name)?;
+        let publisher = sole_publisher(node, name, &service, || {
             service.publisher_builder().max_loaned_samples(1).create()
         })?;
         Ok(Self {
             publisher,
-            name,
+            name: name.to_owned(),
             _service: service,
         })
     }
 
-    /// Sends `info` (it replaces what every subscriber holds).
-    pub fn publish(&self, info: &DeviceInfo) -> Result<(), SendError> {
+    /// Sends `value` (it replaces what every subscriber holds).
+    pub fn publish(&self, value: &T) -> Result<(), SendError> {
         let slot = self
             .publisher
             .loan_uninit()
@@ -581,7 +578,7 @@ impl DeviceInfoPublisher {
                 service: self.name.clone(),
                 source,
             })?;
-        slot.write_payload(*info)
+        slot.write_payload(*value)
             .send()
             .map(|_| ())
             .map_err(|source| SendError::Send {
@@ -591,34 +588,35 @@ impl DeviceInfoPublisher {
     }
 }
 
-/// A reader of `mti/<device>/device`.
-pub struct DeviceInfoSubscriber {
-    subscriber: iceoryx2::port::subscriber::Subscriber<Ipc, DeviceInfo, ()>,
+/// A reader of a latest-value service.
+pub struct LatestSubscriber<T: Debug + ZeroCopySend + 'static> {
+    subscriber: iceoryx2::port::subscriber::Subscriber<Ipc, T, ()>,
     name: String,
-    _service: publish_subscribe::PortFactory<Ipc, DeviceInfo, ()>,
+    _service: publish_subscribe::PortFactory<Ipc, T, ()>,
 }
 
-impl DeviceInfoSubscriber {
-    /// Subscribes to `device`'s information (before or after the driver starts).
-    pub fn create(node: &Node<Ipc>, device: &str) -> Result<Self, TransportError> {
-        let (name, service) = open_device_info(node, device)?;
+impl<T: Debug + ZeroCopySend + Copy + 'static> LatestSubscriber<T> {
+    /// Subscribes to the service `name` (before or after its publisher starts).
+    pub fn create(node: &Node<Ipc>, name: &str) -> Result<Self, TransportError> {
+        let service = open_latest::<T>(node, name)?;
         let subscriber = service
             .subscriber_builder()
             .buffer_size(1)
             .create()
             .map_err(|source| PortError::Subscriber {
-                service: name.clone(),
+                service: name.to_owned(),
                 source,
             })?;
         Ok(Self {
             subscriber,
-            name,
+            name: name.to_owned(),
             _service: service,
         })
     }
 
-    /// The newest information received since the last call, if any.
-    pub fn latest(&self) -> Result<Option<DeviceInfo>, ReceiveError> {
+    /// The newest value received since the last call, if any (also one sent just before its
+    /// publisher stopped).
+    pub fn latest(&self) -> Result<Option<T>, ReceiveError> {
         let mut last = None;
         while let Some(sample) =
             self.subscriber
@@ -633,3 +631,38 @@ impl DeviceInfoSubscriber {
         Ok(last)
     }
 }
+
+/// The driver's end of `mti/<device>/device`.
+pub struct DeviceInfoPublisher(LatestPublisher<DeviceInfo>);
+
+impl DeviceInfoPublisher {
+    /// Creates the publisher of `device`'s information.
+    pub fn create(node: &Node<Ipc>, device: &str) -> Result<Self, TransportError> {
+        LatestPublisher::create(node, &device_info_service_name(device)).map(Self)
+    }
+
+    /// Sends `info` (it replaces what every subscriber holds).
+    pub fn publish(&self, info: &DeviceInfo) -> Result<(), SendError> {
+        self.0.publish(info)
+    }
+}
+
+/// A reader of `mti/<device>/device`.
+pub struct DeviceInfoSubscriber(LatestSubscriber<DeviceInfo>);
+
+impl DeviceInfoSubscriber {
+    /// Subscribes to `device`'s information (before or after the driver starts).
+    pub fn create(node: &Node<Ipc>, device: &str) -> Result<Self, TransportError> {
+        LatestSubscriber::create(node, &device_info_service_name(device)).map(Self)
+    }
+
+    /// The newest information received since the last call, if any.
+    pub fn latest(&self) -> Result<Option<DeviceInfo>, ReceiveError> {
+        self.0.latest()
+    }
+}
+
+/// The driver's end of `mti/<device>/stats`.
+pub type StatsPublisher = LatestPublisher<DriverStats>;
+/// A reader of `mti/<device>/stats`.
+pub type StatsSubscriber = LatestSubscriber<DriverStats>;

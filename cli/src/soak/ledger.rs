@@ -11,6 +11,7 @@
 //! or it is unexplained. Frames before the first published sample, between two driver
 //! sessions (a restart) and after the last one are counted apart.
 
+use mti_driver::emulator::SentFrame;
 use serde::Serialize;
 use std::collections::{BTreeMap, VecDeque};
 
@@ -176,37 +177,30 @@ impl Ledger {
         (self.log.len(), self.published.len())
     }
 
-    /// Takes one log line.
+    /// Takes one log line: a [`SentFrame`].
     pub fn feed_line(&mut self, line: &str) -> anyhow::Result<()> {
-        let v: serde_json::Map<String, serde_json::Value> = serde_json::from_str(line)
+        let frame: SentFrame = serde_json::from_str(line)
             .map_err(|e| anyhow::anyhow!("sent-frames log line {line:?}: {e}"))?;
-        let num = |k: &str| v.get(k).and_then(serde_json::Value::as_u64);
-        let (Some(pc), Some(stf), Some(t_ns)) = (num("pc"), num("stf"), num("t_ns")) else {
-            anyhow::bail!("sent-frames log line {line:?}: no pc, stf or t_ns");
-        };
+        let (pc, stf, t_ns) = (frame.pc, frame.stf, frame.t_ns);
         let mut faults = 0u64;
-        for (k, val) in &v {
-            if matches!(k.as_str(), "pc" | "stf" | "t_ns") {
-                continue;
+        for (k, flag, n) in frame.fate_fields() {
+            if !flag {
+                *self.counts.sums.entry(k.to_owned()).or_default() += n;
             }
-            if let Some(n) = val.as_u64() {
-                *self.counts.sums.entry(k.clone()).or_default() += n;
-            }
-            let set = val.as_bool().unwrap_or(false) || val.as_u64().is_some_and(|n| n > 0);
-            if !set {
+            if n == 0 {
                 continue;
             }
             let i = match self.fields.iter().position(|f| f == k) {
                 Some(i) => i,
                 None => {
-                    self.fields.push(k.clone());
+                    self.fields.push(k.to_owned());
                     self.fields.len() - 1
                 }
             };
             if i < 64 {
                 faults |= 1 << i;
             }
-            *self.counts.faulted.entry(k.clone()).or_default() += 1;
+            *self.counts.faulted.entry(k.to_owned()).or_default() += 1;
         }
         let unplugged = self.has(faults, "unplugged");
         if unplugged && !self.in_unplug {
@@ -215,8 +209,8 @@ impl Ledger {
         self.in_unplug = unplugged;
         self.counts.frames += 1;
         self.log.push_back(Sent {
-            pc: pc as u16,
-            stf: stf as u32,
+            pc,
+            stf,
             t_ns,
             faults,
         });
@@ -356,16 +350,18 @@ mod tests {
 
     fn line(pc: u16, faults: &str) -> String {
         let f = |k: &str| faults.contains(k);
-        format!(
-            "{{\"pc\":{pc},\"stf\":{},\"t_ns\":{},\"corrupted\":{},\"dropped\":{},\"unplugged\":{},\"split\":{},\"skipped_bytes\":{}}}\n",
-            1000 + u32::from(pc) * 5,
-            u64::from(pc) * 500_000,
-            f("c"),
-            f("d"),
-            f("u"),
-            if f("s") { 17 } else { 0 },
-            if f("c") { 40 } else { 0 },
-        )
+        SentFrame {
+            pc,
+            stf: 1000 + u32::from(pc) * 5,
+            t_ns: u64::from(pc) * 500_000,
+            corrupted: f("c"),
+            dropped: f("d"),
+            unplugged: f("u"),
+            split: if f("s") { 17 } else { 0 },
+            skipped_bytes: if f("c") { 40 } else { 0 },
+            ..SentFrame::default()
+        }
+        .json_line()
     }
 
     fn publish(l: &mut Ledger, session: u64, seq: u64, pc: u16) {

@@ -124,8 +124,8 @@ struct Opt {
     value: Option<String>,
 }
 
-/// The default fault set, using the options this emulator lists in its `--help`.
-fn default_faults(help: &str, duration: Duration, rate: f64, baud: u32) -> Vec<Opt> {
+/// The default fault set (options of the emulator of this build).
+fn default_faults(duration: Duration, rate: f64, baud: u32) -> Vec<Opt> {
     let o = |flag: &'static str, value: &str| Opt {
         flag,
         value: Some(value.to_owned()),
@@ -138,37 +138,27 @@ fn default_faults(help: &str, duration: Duration, rate: f64, baud: u32) -> Vec<O
         o("--drop-rate", "0.0005"),
         o("--unplug-after", &first),
         o("--unplug-for", "3"),
+        o("--unplug-every", "300"),
+        o("--false-preamble-rate", "0.001"),
+        o("--garbage-rate", "0.0005"),
+        o("--garbage-max", "64"),
     ];
-    if help.contains("--unplug-every") {
-        v.push(o("--unplug-every", "300"));
-    }
-    if help.contains("--false-preamble-rate") {
-        v.push(o("--false-preamble-rate", "0.001"));
-    }
-    if help.contains("--garbage-rate") {
-        v.push(o("--garbage-rate", "0.0005"));
-        if help.contains("--garbage-max") {
-            v.push(o("--garbage-max", "64"));
-        }
-    }
     // Split writes put SPLIT_GAP (0.2 ms) between the halves of each frame on the emulated
     // line: only where that and the frame's time on the line fit in 80 % of the period (not
     // at 2000 Hz: 0.2 ms + 76 bytes at 2 MBd = 0.58 ms > 0.5 ms, and the line falls behind).
-    if help.contains("--split-writes") && split_fits(rate, baud) {
+    if split_fits(rate, baud) {
         v.push(Opt {
             flag: "--split-writes",
             value: None,
         });
     }
-    if help.contains("--drop-bytes-rate") {
-        v.push(o("--drop-bytes-rate", "0.0002"));
-    }
+    v.push(o("--drop-bytes-rate", "0.0002"));
     v
 }
 
 /// The emulator's fault options: the defaults (unless `--no-faults`) less those the user
 /// gave, then the user's.
-fn emulator_args(args: &SoakArgs, help: &str) -> Vec<String> {
+fn emulator_args(args: &SoakArgs) -> Vec<String> {
     let given: Vec<&str> = args
         .emulator_arg
         .iter()
@@ -177,7 +167,7 @@ fn emulator_args(args: &SoakArgs, help: &str) -> Vec<String> {
         .collect();
     let mut out = Vec::new();
     if !args.no_faults {
-        for o in default_faults(help, args.duration, args.rate, args.baud) {
+        for o in default_faults(args.duration, args.rate, args.baud) {
             if given.contains(&o.flag) {
                 continue;
             }
@@ -391,11 +381,7 @@ pub fn run(common: &Common, args: SoakArgs) -> Result<()> {
         .unwrap_or_else(|| mti_schemas::time::wall_ns() ^ (u64::from(std::process::id()) << 32));
     let driver_prog = sibling("mti-driver")?;
     let filter_prog = sibling("mti-filter")?;
-    let help = std::process::Command::new(&driver_prog)
-        .args(["emulate", "--help"])
-        .output()
-        .with_context(|| format!("running {} emulate --help", driver_prog.display()))?;
-    let emu_faults = emulator_args(&args, &String::from_utf8_lossy(&help.stdout));
+    let emu_faults = emulator_args(&args);
     if let Some(out) = &args.out {
         std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     }
@@ -773,21 +759,17 @@ mod tests {
         };
         assert!(!split_fits(2000.0, 2_000_000));
         assert!(split_fits(1000.0, 2_000_000));
-        let a = emulator_args(&args, "--unplug-every --split-writes");
+        let a = emulator_args(&args);
         assert!(!a.contains(&"--split-writes".to_owned()));
         assert!(a.contains(&"--drop-rate=0.01".to_owned()));
         assert!(!a.contains(&"--drop-rate".to_owned()));
         assert!(a.windows(2).any(|w| w == ["--unplug-after", "8.0"]));
         assert!(a.windows(2).any(|w| w == ["--unplug-every", "300"]));
-        let old = emulator_args(&args, "");
-        assert!(!old.contains(&"--unplug-every".to_owned()));
-        let none = emulator_args(
-            &SoakArgs {
-                no_faults: true,
-                ..args
-            },
-            "",
-        );
+        assert!(a.windows(2).any(|w| w == ["--garbage-max", "64"]));
+        let none = emulator_args(&SoakArgs {
+            no_faults: true,
+            ..args
+        });
         assert_eq!(none, ["--drop-rate=0.01"]);
     }
 }

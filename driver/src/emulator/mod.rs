@@ -56,6 +56,7 @@ pub mod faults;
 pub mod link;
 pub mod mti10;
 pub mod pty;
+pub mod sent;
 pub mod waker;
 
 use crate::sim::{NoiseConfig, Profile, SimConfig, Simulator};
@@ -67,6 +68,7 @@ use mti10::{Action, Mti10, State};
 use pty::{Link, Pty};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+pub use sent::{SentFrame, SentLogError, read_sent_log};
 use std::collections::VecDeque;
 use std::io::Write;
 use std::path::PathBuf;
@@ -209,57 +211,11 @@ enum Plug {
     Out { replug_at: u64 },
 }
 
-/// One line of the sent-frames log.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-struct Record {
-    pc: u16,
-    stf: u32,
-    t_ns: u64,
-    corrupted: bool,
-    dropped: bool,
-    byte_dropped: bool,
-    unplugged: bool,
-    line_dropped: bool,
-    garbage: usize,
-    false_preamble: usize,
-    split: usize,
-    skipped_bytes: u64,
-    bad_checksums: u64,
-    bad_headers: u64,
-    unread: bool,
-}
-
-impl Record {
-    fn json(&self) -> String {
-        format!(
-            "{{\"pc\":{},\"stf\":{},\"t_ns\":{},\"corrupted\":{},\"dropped\":{},\
-             \"byte_dropped\":{},\"unplugged\":{},\"line_dropped\":{},\"garbage\":{},\
-             \"false_preamble\":{},\"split\":{},\"skipped_bytes\":{},\"bad_checksums\":{},\
-             \"bad_headers\":{},\"unread\":{}}}\n",
-            self.pc,
-            self.stf,
-            self.t_ns,
-            self.corrupted,
-            self.dropped,
-            self.byte_dropped,
-            self.unplugged,
-            self.line_dropped,
-            self.garbage,
-            self.false_preamble,
-            self.split,
-            self.skipped_bytes,
-            self.bad_checksums,
-            self.bad_headers,
-            self.unread
-        )
-    }
-}
-
 /// A frame whose fate is not known yet: its bytes are `start..end` of what was pushed to the
 /// line on this connection (empty if none were).
 #[derive(Debug, Clone, Copy)]
 struct Pending {
-    rec: Record,
+    rec: SentFrame,
     start: u64,
     end: u64,
 }
@@ -386,9 +342,9 @@ impl Emulator {
         Ok(())
     }
 
-    fn write_record(&mut self, rec: &Record) -> Result<(), EmulatorError> {
+    fn write_record(&mut self, rec: &SentFrame) -> Result<(), EmulatorError> {
         if let Some(log) = self.log.as_mut()
-            && let Err(source) = log.write_all(rec.json().as_bytes())
+            && let Err(source) = log.write_all(rec.json_line().as_bytes())
         {
             let path = self.cfg.log_sent.clone().unwrap_or_default();
             return Err(EmulatorError::Log { path, source });
@@ -625,7 +581,7 @@ impl Emulator {
                 0
             };
             let cut_off = self.plug != Plug::In;
-            let mut rec = Record {
+            let mut rec = SentFrame {
                 pc,
                 stf,
                 t_ns,
@@ -633,7 +589,7 @@ impl Emulator {
                 dropped,
                 byte_dropped,
                 unplugged: cut_off || (self.replugged && !self.listening),
-                ..Record::default()
+                ..SentFrame::default()
             };
             let start = self.pushed;
             if !dropped && !cut_off {
@@ -650,8 +606,8 @@ impl Emulator {
                 }
                 rec.corrupted = w.corrupted;
                 rec.byte_dropped = w.byte_dropped;
-                rec.garbage = w.garbage;
-                rec.false_preamble = w.false_preamble;
+                rec.garbage = w.garbage as u64;
+                rec.false_preamble = w.false_preamble as u64;
                 rec.skipped_bytes = w.skipped;
                 rec.bad_checksums = w.bad_checksums;
                 rec.bad_headers = w.bad_headers;
@@ -668,7 +624,7 @@ impl Emulator {
                     let k = 1 + (self.split_count % (frame_len as u64 - 1)) as usize;
                     self.split_count += 1;
                     self.stats.split += 1;
-                    rec.split = k;
+                    rec.split = k as u64;
                     let mut first = w.bytes;
                     let second = first.split_off(w.frame_start + k);
                     self.line.push_split(t_ns, first, second, SPLIT_GAP_NS);

@@ -48,6 +48,10 @@ pub trait Source {
     /// was raised while waiting.
     fn next_sample(&mut self, stop: &AtomicBool) -> Result<Option<SourceSample>, SourceError>;
 
+    /// Adds what the source counts (frames lost, decoder counts, reconnects …) to the driver's
+    /// counters (nothing by default).
+    fn fill_stats(&self, _stats: &mut mti_schemas::stats::DriverStats) {}
+
     /// What the source knows of its device, for a recording's metadata: `device_id`,
     /// `product_code`, `firmware`, … (nothing by default).
     fn metadata(&self) -> BTreeMap<String, String> {

@@ -417,6 +417,21 @@ impl SerialSource {
 }
 
 impl Source for SerialSource {
+    fn fill_stats(&self, out: &mut mti_schemas::stats::DriverStats) {
+        let s = self.stats();
+        out.samples = s.samples;
+        out.lost_frames = s.lost_frames;
+        out.duplicate_frames = s.duplicate_frames;
+        out.bad_mtdata2 = s.bad_mtdata2;
+        out.frames = s.decoder.frames;
+        out.bad_checksums = s.decoder.bad_checksums;
+        out.bad_headers = s.decoder.bad_headers;
+        out.bytes_skipped = s.decoder.bytes_skipped;
+        out.bytes_consumed = s.decoder.bytes_consumed;
+        out.reconnects = s.reconnects;
+        out.device_restarts = s.device_restarts;
+    }
+
     fn metadata(&self) -> std::collections::BTreeMap<String, String> {
         let mut m = std::collections::BTreeMap::new();
         m.insert("port".to_owned(), self.settings.port.clone());
