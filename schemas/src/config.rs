@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use thiserror::Error;
 
 /// The sections a configuration file may have.
-pub const SECTIONS: [&str; 4] = ["driver", "filter", "client", "transport"];
+pub const SECTIONS: [&str; 5] = ["driver", "filter", "client", "transport", "bridge"];
 
 /// Why a configuration could not be used.
 #[derive(Debug, Error)]
@@ -35,7 +35,7 @@ pub enum ConfigError {
     },
     /// A top-level key is not one of the known sections, or is not a table.
     #[error(
-        "config file {path}: unknown section `{key}` (known: driver, filter, client, transport)"
+        "config file {path}: unknown section `{key}` (known: driver, filter, client, transport, bridge)"
     )]
     UnknownSection {
         /// The file.

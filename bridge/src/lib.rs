@@ -1,0 +1,59 @@
+//! `mti-bridge`: carries one device's topics between iceoryx2 instances on different hosts
+//! over zenoh, and publishes them to ROS 2 as rmw_zenoh does.
+//!
+//! An **export** bridge (on the driver's host) subscribes to `raw`, `filtered` and the device
+//! information with `mti-client` and puts them on zenoh under
+//! `<key_prefix>/<device>/{raw,filtered,device}` ([`wire`]), and, with `[bridge] ros2`, as
+//! `sensor_msgs/msg/Imu` (raw and filtered), `MagneticField` and `Temperature` on rmw_zenoh's
+//! key expressions with its attachments and liveliness tokens ([`ros2`]). An **import**
+//! bridge (on a far host) subscribes to those keys and publishes the samples unchanged into
+//! its own iceoryx2 instance ([`import`]).
+
+pub mod config;
+pub mod export;
+pub mod import;
+pub mod ros2;
+pub mod session;
+pub mod wire;
+
+use mti_schemas::recording::ImuCovariance;
+use thiserror::Error;
+
+/// Why the bridge stopped.
+#[derive(Debug, Error)]
+pub enum BridgeError {
+    /// The local iceoryx2 side failed.
+    #[error(transparent)]
+    Transport(#[from] mti_schemas::transport::TransportError),
+    /// A subscription failed.
+    #[error(transparent)]
+    Client(#[from] mti_client::ClientError),
+    /// zenoh refused an operation.
+    #[error("zenoh: {what} `{key}`: {detail}")]
+    Zenoh {
+        /// What was attempted.
+        what: &'static str,
+        /// The key expression.
+        key: String,
+        /// zenoh's error.
+        detail: String,
+    },
+    /// The zenoh session could not be opened.
+    #[error(transparent)]
+    Session(#[from] session::SessionError),
+}
+
+/// The covariance diagonals of the ROS 2 messages from the device's noise figures (the
+/// `[driver.noise]` densities at the `[driver] rate`, as recordings take them).
+pub fn variances(
+    driver: &mti_driver::config::DriverConfig,
+    tesla_per_unit: f64,
+) -> ros2::messages::Variances {
+    let n = &driver.noise;
+    let mag = n.mag_noise_density * tesla_per_unit;
+    ros2::messages::Variances {
+        imu: ImuCovariance::from_density(n.gyr.noise_density, n.acc.noise_density, driver.rate),
+        mag_t2: mag * mag * driver.rate,
+        temperature_c2: n.temperature_noise * n.temperature_noise,
+    }
+}

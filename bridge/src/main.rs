@@ -1,0 +1,111 @@
+//! `mti-bridge`: one device's topics between hosts over zenoh, and as ROS 2 topics.
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use mti_bridge::config::{BridgeConfig, Role};
+use mti_driver::config::DriverConfig;
+use mti_schemas::config::{ClientConfig, ConfigFile, TransportConfig};
+use mti_schemas::names::validate_device;
+use mti_schemas::transport::iceoryx_config;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Carries a device's raw, filtered and device-information topics between the local iceoryx2
+/// instance and zenoh: `export` (to zenoh, also as ROS 2 topics) or `import` (from zenoh).
+#[derive(Debug, Parser)]
+#[command(name = "mti-bridge", version, about)]
+struct Cli {
+    /// The configuration file (TOML; sections [bridge], [transport], [client], [driver]).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Device name: the topics are mti/<device>/raw, …/filtered and …/device.
+    #[arg(long, default_value = mti_schemas::names::DEFAULT_DEVICE)]
+    device: String,
+    /// Direction, overriding `[bridge] role`.
+    #[arg(long)]
+    role: Option<Role>,
+    /// zenoh endpoint to connect to (repeatable), overriding `[bridge] connect`.
+    #[arg(long)]
+    connect: Vec<String>,
+    /// zenoh endpoint to listen on (repeatable), overriding `[bridge] listen`.
+    #[arg(long)]
+    listen: Vec<String>,
+    /// More log output (-v debug, -vv trace); RUST_LOG overrides.
+    #[arg(short, long, action = clap::ArgAction::Count)]
+    verbose: u8,
+    /// Less log output.
+    #[arg(short, long, action = clap::ArgAction::Count)]
+    quiet: u8,
+}
+
+fn main() -> std::process::ExitCode {
+    let cli: Cli = match mti_schemas::logging::parse_cli("mti-bridge") {
+        Ok(cli) => cli,
+        Err(status) => return status,
+    };
+    mti_schemas::logging::init(cli.verbose as i8 - cli.quiet as i8);
+    mti_schemas::logging::exit_code("mti-bridge", run(cli))
+}
+
+fn run(cli: Cli) -> Result<()> {
+    let file = ConfigFile::load(cli.config.as_deref())?;
+    let mut bridge: BridgeConfig = file.section("bridge")?;
+    let transport: TransportConfig = file.section("transport")?;
+    let client: ClientConfig = file.section("client")?;
+    let driver: DriverConfig = file.section("driver")?;
+    iceoryx_config(&transport).with_context(|| format!("config {}", file.origin()))?;
+    client.validate(&file.origin())?;
+    if let Some(role) = cli.role {
+        bridge.role = role;
+    }
+    if !cli.connect.is_empty() {
+        bridge.connect = cli.connect.clone();
+    }
+    if !cli.listen.is_empty() {
+        bridge.listen = cli.listen.clone();
+    }
+    bridge.validate(&file.origin())?;
+    validate_device(&cli.device)?;
+
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
+            .context("installing the Ctrl-C / SIGTERM handler")?;
+    }
+    let session = mti_bridge::session::open(&bridge)?;
+    tracing::info!(zid = %session.zid(), role = ?bridge.role, listen = ?bridge.listen, connect = ?bridge.connect, "zenoh session open");
+    match bridge.role {
+        Role::Export => {
+            let v = mti_bridge::variances(&driver, bridge.mag_tesla_per_unit);
+            let c = mti_bridge::export::run(
+                &session,
+                &bridge,
+                &cli.device,
+                &transport,
+                &client,
+                v,
+                &stop,
+            )?;
+            tracing::info!(
+                raw = c.raw,
+                filtered = c.filtered,
+                device = c.device,
+                ros2 = c.ros2,
+                "stopped"
+            );
+        }
+        Role::Import => {
+            let c = mti_bridge::import::run(&session, &bridge, &cli.device, &transport, &stop)?;
+            tracing::info!(
+                raw = c.raw,
+                filtered = c.filtered,
+                device = c.device,
+                refused = c.refused,
+                "stopped"
+            );
+        }
+    }
+    Ok(())
+}
