@@ -9,6 +9,7 @@ use crate::wire::{self, DeviceInfoWire, WireType};
 use mti_client::Client;
 use mti_schemas::config::{ClientConfig, TransportConfig};
 use mti_schemas::time::{monotonic_ns, wall_ns};
+use mti_schemas::transport::MAX_BUFFER_SIZE;
 use mti_schemas::{FilteredImuSample, RawImuSample};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
@@ -205,7 +206,13 @@ pub fn run(
     variances: Variances,
     stop: &AtomicBool,
 ) -> Result<ExportCounts, BridgeError> {
-    let client = Client::with_config(device, transport, client_config)?;
+    // the longest queue iceoryx2 allows (4 s at 1000 Hz): a bridge held up by a slow link or
+    // a busy host must not lose what the far side would then count as missed
+    let relay = ClientConfig {
+        buffer_size: MAX_BUFFER_SIZE,
+        ..client_config.clone()
+    };
+    let client = Client::with_config(device, transport, &relay)?;
     let mut raw = client.subscribe_raw()?;
     let mut filtered = client.subscribe_filtered()?;
     // the far side gets the stream as published, non-finite values included
@@ -251,6 +258,13 @@ pub fn run(
         }
         for s in raw.drain() {
             let s = s?;
+            if s.missed_before > 0 {
+                tracing::warn!(
+                    seq = s.seq,
+                    missed = s.missed_before,
+                    "raw samples missed before the bridge read them"
+                );
+            }
             wire::encode(&*s, &mut buf);
             raw_pub
                 .put(buf.clone())
@@ -274,5 +288,12 @@ pub fn run(
             }
         }
     }
+    let (r, f) = (raw.stats(), filtered.stats());
+    tracing::info!(
+        raw_missed = r.missed,
+        filtered_missed = f.missed,
+        sessions = r.sessions,
+        "export subscriptions"
+    );
     Ok(counts)
 }

@@ -60,7 +60,7 @@ fn until_quiet<T: mti_client::ImuSample>(
     let mut last = None;
     while Instant::now() < deadline {
         match sub.recv_timeout(quiet)? {
-            Some(s) => last = Some(s.seq),
+            Some(s) => last = Some(s.seq()),
             None => return Ok(last),
         }
     }
@@ -93,8 +93,13 @@ fn a_far_consumer_gets_every_sample_and_sees_bridge_restarts_as_gaps() -> Result
     let far = Instance::new(&bridge_toml("import", pb, pa, ""))?;
     assert_ne!(near.transport, far.transport);
 
-    let near_client = near.client()?;
-    let far_client = far.client()?;
+    // consumers with the longest queue, so that a stall of this test thread loses nothing
+    let deep = mti_schemas::config::ClientConfig {
+        buffer_size: mti_schemas::transport::MAX_BUFFER_SIZE,
+        ..Default::default()
+    };
+    let near_client = mti_client::Client::with_config("imu0", &near.transport, &deep)?;
+    let far_client = mti_client::Client::with_config("imu0", &far.transport, &deep)?;
     let mut local = near_client.subscribe_raw()?;
     let mut remote = far_client.subscribe_raw()?;
     let mut remote_filtered = far_client.subscribe_filtered()?;
@@ -166,14 +171,23 @@ fn a_far_consumer_gets_every_sample_and_sees_bridge_restarts_as_gaps() -> Result
         .iter()
         .position(|&s| s == from)
         .context("the local consumer missed the far side's first sample")?;
+    let gaps = |v: &[u64]| -> Vec<(u64, u64)> {
+        v.windows(2)
+            .filter(|w| w[1] != w[0] + 1)
+            .map(|w| (w[0], w[1]))
+            .take(10)
+            .collect()
+    };
     assert_eq!(
-        remote_seqs[..n],
-        local_seqs[local_from..local_from + n],
+        gaps(&remote_seqs[..n]),
+        [],
+        "far side: seq jumps (first ten), local side {:?}",
+        gaps(&local_seqs)
+    );
+    assert!(
+        remote_seqs[..n] == local_seqs[local_from..local_from + n],
         "the far consumer's stream differs from the local one's"
     );
-    for w in remote_seqs[..n].windows(2) {
-        assert_eq!(w[1], w[0] + 1, "far side: seq {} after {}", w[1], w[0]);
-    }
     let (ls, rs) = (local.stats(), remote.stats());
     assert_eq!(
         (rs.missed, rs.sessions, rs.backwards),
