@@ -145,9 +145,9 @@ impl BridgeConfig {
                 "must be a zenoh key (chunks separated by `/`, no wildcards, no leading or trailing `/`)",
             ));
         }
-        if !self.namespace.is_empty()
-            && !(self.namespace.starts_with('/') && ros_name_ok(&self.namespace[1..]))
-        {
+        let namespace_ok = self.namespace.is_empty()
+            || self.namespace.strip_prefix('/').is_some_and(ros_name_ok);
+        if !namespace_ok {
             return Err(bad(
                 origin,
                 "bridge.namespace",
