@@ -145,8 +145,8 @@ impl BridgeConfig {
                 "must be a zenoh key (chunks separated by `/`, no wildcards, no leading or trailing `/`)",
             ));
         }
-        let namespace_ok = self.namespace.is_empty()
-            || self.namespace.strip_prefix('/').is_some_and(ros_name_ok);
+        let namespace_ok =
+            self.namespace.is_empty() || self.namespace.strip_prefix('/').is_some_and(ros_name_ok);
         if !namespace_ok {
             return Err(bad(
                 origin,
