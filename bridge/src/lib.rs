@@ -9,6 +9,7 @@
 //! bridge (on a far host) subscribes to those keys and publishes the samples unchanged into
 //! its own iceoryx2 instance ([`import`]).
 
+pub mod bench;
 pub mod config;
 pub mod export;
 pub mod import;
@@ -41,6 +42,14 @@ pub enum BridgeError {
     /// The zenoh session could not be opened.
     #[error(transparent)]
     Session(#[from] session::SessionError),
+    /// A file could not be written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
 }
 
 /// The covariance diagonals of the ROS 2 messages from the device's noise figures (the

@@ -37,6 +37,33 @@ struct Cli {
     /// Less log output.
     #[arg(short, long, action = clap::ArgAction::Count)]
     quiet: u8,
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Debug, clap::Subcommand)]
+enum Command {
+    /// The bare zenoh baseline of `mti bench` (publisher or subscriber, same payload).
+    #[command(hide = true)]
+    BenchZenoh {
+        /// `pub` or `sub`.
+        role: BenchRole,
+        /// Samples to send or receive.
+        #[arg(long)]
+        count: u64,
+        /// Publisher rate, Hz.
+        #[arg(long, default_value_t = 2000.0)]
+        rate: f64,
+        /// Subscriber: where to write the results (JSON).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum BenchRole {
+    Pub,
+    Sub,
 }
 
 fn main() -> std::process::ExitCode {
@@ -73,6 +100,23 @@ fn run(cli: Cli) -> Result<()> {
         let stop = stop.clone();
         ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
             .context("installing the Ctrl-C / SIGTERM handler")?;
+    }
+    if let Some(Command::BenchZenoh {
+        role,
+        count,
+        rate,
+        out,
+    }) = &cli.command
+    {
+        mti_schemas::config::check_range("command line", "--rate", *rate, 1.0, 100_000.0)?;
+        return match role {
+            BenchRole::Pub => Ok(mti_bridge::bench::publish(&bridge, *rate, *count)?),
+            BenchRole::Sub => {
+                let out = out.as_deref().context("bench-zenoh sub needs --out FILE")?;
+                mti_bridge::bench::subscribe(&bridge, *count, out)?;
+                Ok(())
+            }
+        };
     }
     let session = mti_bridge::session::open(&bridge)?;
     tracing::info!(zid = %session.zid(), role = ?bridge.role, listen = ?bridge.listen, connect = ?bridge.connect, "zenoh session open");

@@ -18,10 +18,14 @@
 //!   (`VmRSS`) of the driver and the filter at 100 Hz and 2000 Hz, against the bare
 //!   publisher and relay at the same rate.
 //! - In process: filter update per algorithm, Xbus decode, Allan analysis.
+//! - The bridge: driver → export `mti-bridge` → zenoh (loopback) → import `mti-bridge` → a
+//!   consumer in a second instance; the latency it adds over a local consumer of the same
+//!   samples, and its losses at the rate, against a bare zenoh publisher → subscriber pair.
 //!
 //! `--json` prints one object per figure: `name`, `value`, `unit`, `baseline`,
 //! `baseline_value`, `ratio` (= value / baseline_value).
 
+mod bridge;
 mod inproc;
 pub(crate) mod iso;
 mod pipeline;
@@ -66,6 +70,8 @@ pub enum Group {
     Cpu,
     /// Replay at full speed.
     Replay,
+    /// mti-bridge over zenoh on loopback against a bare zenoh publisher and subscriber.
+    Bridge,
 }
 
 /// One figure beside its baseline.
@@ -161,6 +167,13 @@ pub fn run(_common: &Common, args: BenchArgs) -> Result<()> {
     }
     if want(Group::Replay) {
         replay_figures(&mut out, args.quick)?;
+    }
+    if want(Group::Bridge) {
+        let count = args
+            .samples
+            .unwrap_or(if args.quick { 4_000 } else { 60_000 });
+        ensure!(count >= 100, "--samples must be at least 100");
+        bridge_figures(&mut out, args.rate, count)?;
     }
     tracing::info!(figures = out.figures.len(), "bench done");
     Ok(())
@@ -286,6 +299,65 @@ fn latency_figures(out: &mut Out, rate: f64, count: u64) -> Result<()> {
             );
         }
     }
+    Ok(())
+}
+
+fn bridge_figures(out: &mut Out, rate: f64, count: u64) -> Result<()> {
+    tracing::info!(rate, samples = count, "bridge over zenoh, and bare zenoh");
+    let mut r = bridge::run(rate, count)?;
+    let (e2e, added, bare) = (
+        pct(&mut r.far_e2e),
+        pct(&mut r.added),
+        pct(&mut r.zenoh.latency_ns),
+    );
+    for (stat, e, a, b) in [
+        ("p50", e2e.p50, added.p50, bare.p50),
+        ("p99", e2e.p99, added.p99, bare.p99),
+    ] {
+        out.add(
+            &format!("bridge_added_latency_{stat}"),
+            a,
+            "ns",
+            "zenoh_pub_sub",
+            b,
+        );
+        out.add(
+            &format!("bridge_e2e_latency_{stat}"),
+            e,
+            "ns",
+            "zenoh_pub_sub",
+            b,
+        );
+    }
+    let hz = rate as u32;
+    out.add(
+        &format!("bridge_missed_{hz}hz"),
+        r.far_missed as f64,
+        "samples",
+        "local_consumer_missed",
+        r.local_missed as f64,
+    );
+    out.add(
+        &format!("bridge_received_{hz}hz"),
+        r.far_received as f64,
+        "samples",
+        "driver_published",
+        r.sent as f64,
+    );
+    out.add(
+        &format!("bridge_rate_{hz}hz"),
+        r.far_rate,
+        "samples/s",
+        "zenoh_pub_sub_rate",
+        (r.zenoh.received as f64 - 1.0).max(0.0) / r.zenoh.span_s.max(1e-9),
+    );
+    out.add(
+        &format!("zenoh_missed_{hz}hz"),
+        r.zenoh.missed as f64,
+        "samples",
+        "zenoh_received",
+        r.zenoh.received as f64,
+    );
     Ok(())
 }
 
