@@ -481,3 +481,40 @@ fn an_independent_ros2_subscriber_sees_rmw_zenoh_topics_with_our_values() -> Res
     );
     Ok(())
 }
+
+#[test]
+fn mti_up_supervises_the_bridge_when_the_config_enables_it() -> Result<()> {
+    let (pa, pb) = (free_port()?, free_port()?);
+    let near = Instance::new(&bridge_toml(
+        "export",
+        pa,
+        pb,
+        "enabled = true\nros2 = false\n",
+    ))?;
+    let far = Instance::new(&bridge_toml("import", pb, pa, ""))?;
+    let far_client = far.client()?;
+    let mut remote = far_client.subscribe_raw()?;
+    let up = near.spawn("mti", &["up", "--rate", "200", "--status-every", "0"])?;
+    let _import = far.spawn("mti-bridge", &[])?;
+    let s = first(&mut remote, Duration::from_secs(30))
+        .with_context(|| format!("mti up log:\n{}", up.log_text()))?;
+    let session = s.session;
+    drop(s);
+    let bridge = mti_tests::child_named(up.pid(), "mti-bridge")
+        .context("mti up runs no mti-bridge child")?;
+    // killed, it is restarted by mti up: the far side resumes with a gap in the same session
+    // SAFETY: kill only sends a signal to the bridge, a child of the mti up we started.
+    unsafe {
+        libc::kill(bridge as libc::pid_t, libc::SIGKILL);
+    }
+    until_quiet(
+        &mut remote,
+        Duration::from_millis(300),
+        Duration::from_secs(10),
+    )?;
+    let s = first(&mut remote, Duration::from_secs(10))?;
+    assert!(s.missed_before > 0 && !s.new_session && s.session == session);
+    let again = mti_tests::child_named(up.pid(), "mti-bridge").context("no restarted bridge")?;
+    assert_ne!(again, bridge);
+    Ok(())
+}

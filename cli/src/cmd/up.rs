@@ -1,5 +1,6 @@
-//! `mti up`: runs `mti-driver` and `mti-filter` (found beside `mti`) as child processes,
-//! restarts one that dies, prints a status line, and stops everything on Ctrl-C / SIGTERM.
+//! `mti up`: runs `mti-driver` and `mti-filter` (found beside `mti`) as child processes, and
+//! `mti-bridge` when `[bridge] enabled`, restarts one that dies, prints a status line, and
+//! stops everything on Ctrl-C / SIGTERM.
 
 use crate::common::{Common, stop_flag};
 use anyhow::{Context, Result, bail};
@@ -154,6 +155,8 @@ pub fn run(common: &Common, args: UpArgs) -> Result<()> {
     let mut filter: FilterConfig = file.section("filter")?;
     let client: ClientConfig = file.section("client")?;
     let _transport: TransportConfig = file.section("transport")?;
+    let bridge: mti_bridge::config::BridgeConfig = file.section("bridge")?;
+    bridge.validate(&origin)?;
     driver.validate(&origin)?;
     filter.validate(&origin)?;
     client.validate(&origin)?;
@@ -183,6 +186,7 @@ pub fn run(common: &Common, args: UpArgs) -> Result<()> {
     }
     let mut driver_args = shared.clone();
     driver_args.extend(args.driver.to_args());
+    let bridge_args = shared.clone();
     let mut filter_args = shared;
     filter_args.extend(["--algorithm".to_owned(), filter.algorithm.name().to_owned()]);
 
@@ -191,7 +195,7 @@ pub fn run(common: &Common, args: UpArgs) -> Result<()> {
     // `seq` 0, so `filtered` carries the whole session from its first sample (a filter started
     // later would silently skip the driver's first samples: clients of `filtered` cannot tell
     // them from samples published before they subscribed).
-    let mut children = [
+    let mut children = vec![
         Supervised {
             name: "mti-filter",
             program: sibling("mti-filter")?,
@@ -213,6 +217,18 @@ pub fn run(common: &Common, args: UpArgs) -> Result<()> {
             restarts: 0,
         },
     ];
+    if bridge.enabled {
+        children.push(Supervised {
+            name: "mti-bridge",
+            program: sibling("mti-bridge")?,
+            args: bridge_args,
+            child: None,
+            started: now,
+            next_start: now,
+            backoff: MIN_BACKOFF,
+            restarts: 0,
+        });
+    }
     let stop = stop_flag()?;
     let result = supervise(common, &args, &mut children, &stop);
     for c in children.iter_mut() {
@@ -232,7 +248,7 @@ pub fn run(common: &Common, args: UpArgs) -> Result<()> {
 fn supervise(
     common: &Common,
     args: &UpArgs,
-    children: &mut [Supervised; 2],
+    children: &mut [Supervised],
     stop: &std::sync::atomic::AtomicBool,
 ) -> Result<()> {
     // The status subscriptions exist before the children start, so no child ever meets a
