@@ -203,7 +203,7 @@ impl BridgeConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mti_schemas::config::ConfigFile;
+    use mti_config::ConfigFile;
     use std::path::Path;
 
     #[test]
@@ -245,7 +245,7 @@ mod tests {
 #[cfg(test)]
 mod example {
     use super::BridgeConfig;
-    use mti_schemas::config::ConfigFile;
+    use mti_config::ConfigFile;
     use std::path::Path;
 
     #[test]

@@ -7,10 +7,8 @@ use crate::config::BridgeConfig;
 use crate::wire::{self, DeviceInfoWire, WireType};
 use mti_schemas::config::TransportConfig;
 use mti_schemas::names::Topic;
-use mti_schemas::transport::{
-    Delivery, DeviceInfoPublisher, TopicPublisher, create_node, iceoryx_config,
-};
 use mti_schemas::{FilteredImuSample, RawImuSample};
+use mti_transport::{Delivery, DeviceInfoPublisher, TopicPublisher, create_node, iceoryx_config};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 use zenoh::Wait;

@@ -17,7 +17,7 @@ pub mod ros2;
 pub mod session;
 pub mod wire;
 
-use mti_schemas::recording::ImuCovariance;
+use mti_recording::ImuCovariance;
 use thiserror::Error;
 
 /// Why the bridge stopped.
@@ -25,7 +25,7 @@ use thiserror::Error;
 pub enum BridgeError {
     /// The local iceoryx2 side failed.
     #[error(transparent)]
-    Transport(#[from] mti_schemas::transport::TransportError),
+    Transport(#[from] mti_transport::TransportError),
     /// A subscription failed.
     #[error(transparent)]
     Client(#[from] mti_client::ClientError),

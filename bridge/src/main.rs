@@ -3,10 +3,11 @@
 use anyhow::{Context, Result};
 use clap::Parser;
 use mti_bridge::config::{BridgeConfig, Role};
+use mti_config::ConfigFile;
 use mti_driver::config::DriverConfig;
-use mti_schemas::config::{ClientConfig, ConfigFile, TransportConfig};
+use mti_schemas::config::{ClientConfig, TransportConfig};
 use mti_schemas::names::validate_device;
-use mti_schemas::transport::iceoryx_config;
+use mti_transport::iceoryx_config;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -67,12 +68,12 @@ enum BenchRole {
 }
 
 fn main() -> std::process::ExitCode {
-    let cli: Cli = match mti_schemas::logging::parse_cli("mti-bridge") {
+    let cli: Cli = match mti_logging::parse_cli("mti-bridge") {
         Ok(cli) => cli,
         Err(status) => return status,
     };
-    mti_schemas::logging::init(cli.verbose as i8 - cli.quiet as i8);
-    mti_schemas::logging::exit_code("mti-bridge", run(cli))
+    mti_logging::init(cli.verbose as i8 - cli.quiet as i8);
+    mti_logging::exit_code("mti-bridge", run(cli))
 }
 
 fn run(cli: Cli) -> Result<()> {

@@ -3,6 +3,7 @@
 //! iceoryx2 type name as the encoding's schema, so that a bridge built against another
 //! layout refuses the samples instead of misreading them, and any zenoh tool can read them.
 
+use iceoryx2::prelude::ZeroCopySend;
 use mti_schemas::device_info::{DeviceInfo, DeviceInfoError};
 use mti_schemas::{FilteredImuSample, RawImuSample};
 use serde::de::DeserializeOwned;
@@ -11,12 +12,12 @@ use std::collections::BTreeMap;
 use thiserror::Error;
 use zenoh::bytes::Encoding;
 
-/// Schema (encoding suffix) of `raw` samples.
-pub const RAW_SCHEMA: &str = "mti.RawImuSample.v1";
-/// Schema of `filtered` samples.
-pub const FILTERED_SCHEMA: &str = "mti.FilteredImuSample.v1";
-/// Schema of device information.
-pub const DEVICE_SCHEMA: &str = "mti.DeviceInfo.v1";
+/// The versioned iceoryx2 type name of `T` (such as `mti.RawImuSample.v1`): the schema of
+/// its samples on zenoh, so both ends agree on the layout they were built with.
+fn iceoryx_type_name<T: ZeroCopySend>() -> &'static str {
+    // SAFETY: type_name only returns the static string the derive set for the type.
+    unsafe { <T as ZeroCopySend>::type_name() }
+}
 
 /// Why a sample from zenoh was refused.
 #[derive(Debug, Error)]
@@ -53,18 +54,22 @@ pub enum WireError {
 pub trait WireType: Serialize + DeserializeOwned {
     /// The last key chunk.
     const CHANNEL: &'static str;
-    /// The encoding's schema.
-    const SCHEMA: &'static str;
+    /// The encoding's schema: the iceoryx2 type name of the sample.
+    fn schema() -> &'static str;
 }
 
 impl WireType for RawImuSample {
     const CHANNEL: &'static str = "raw";
-    const SCHEMA: &'static str = RAW_SCHEMA;
+    fn schema() -> &'static str {
+        iceoryx_type_name::<Self>()
+    }
 }
 
 impl WireType for FilteredImuSample {
     const CHANNEL: &'static str = "filtered";
-    const SCHEMA: &'static str = FILTERED_SCHEMA;
+    fn schema() -> &'static str {
+        iceoryx_type_name::<Self>()
+    }
 }
 
 /// The device information as it travels: the driver's session and its metadata map.
@@ -78,7 +83,9 @@ pub struct DeviceInfoWire {
 
 impl WireType for DeviceInfoWire {
     const CHANNEL: &'static str = "device";
-    const SCHEMA: &'static str = DEVICE_SCHEMA;
+    fn schema() -> &'static str {
+        iceoryx_type_name::<DeviceInfo>()
+    }
 }
 
 impl DeviceInfoWire {
@@ -106,7 +113,7 @@ pub fn key(prefix: &str, device: &str, channel: &str) -> String {
 
 /// The encoding of `T`'s samples.
 pub fn encoding<T: WireType>() -> Encoding {
-    Encoding::APPLICATION_JSON.with_schema(T::SCHEMA)
+    Encoding::APPLICATION_JSON.with_schema(T::schema())
 }
 
 /// Serializes one value.
@@ -122,7 +129,7 @@ pub fn decode<T: WireType>(key: &str, got: &Encoding, payload: &[u8]) -> Result<
         return Err(WireError::Schema {
             key: key.to_owned(),
             got: got.to_string(),
-            expected: T::SCHEMA,
+            expected: T::schema(),
         });
     }
     serde_json::from_slice(payload).map_err(|source| WireError::Json {
@@ -155,7 +162,15 @@ mod tests {
         let e = decode::<RawImuSample>("mti/imu0/raw", &encoding::<FilteredImuSample>(), &out)
             .unwrap_err()
             .to_string();
-        assert!(e.contains("mti/imu0/raw") && e.contains(RAW_SCHEMA), "{e}");
+        assert!(
+            e.contains("mti/imu0/raw") && e.contains("mti.RawImuSample.v"),
+            "{e}"
+        );
+        assert!(
+            encoding::<FilteredImuSample>()
+                .to_string()
+                .contains("mti.FilteredImuSample.v")
+        );
         let e = decode::<FilteredImuSample>("k", &encoding::<FilteredImuSample>(), b"{\"seq\":")
             .unwrap_err();
         assert!(matches!(e, WireError::Json { .. }));

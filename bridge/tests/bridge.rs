@@ -95,7 +95,7 @@ fn a_far_consumer_gets_every_sample_and_sees_bridge_restarts_as_gaps() -> Result
 
     // consumers with the longest queue, so that a stall of this test thread loses nothing
     let deep = mti_schemas::config::ClientConfig {
-        buffer_size: mti_schemas::transport::MAX_BUFFER_SIZE,
+        buffer_size: mti_transport::MAX_BUFFER_SIZE,
         ..Default::default()
     };
     let near_client = mti_client::Client::with_config("imu0", &near.transport, &deep)?;

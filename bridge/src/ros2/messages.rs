@@ -1,10 +1,10 @@
 //! The CDR payloads of the ROS 2 topics (little-endian XCDR1 with the 4-byte encapsulation
 //! header, as rmw_zenoh sends them). `sensor_msgs/msg/Imu` is the project's one encoder,
-//! [`mti_schemas::recording::imu_cdr`] (also used by recordings); `MagneticField` and
+//! [`mti_recording::imu_cdr`] (also used by recordings); `MagneticField` and
 //! `Temperature` are serialized by `cdr-encoding` from serde structs.
 
+use mti_recording::{ImuCovariance, imu_cdr};
 use mti_schemas::flags::present;
-use mti_schemas::recording::{ImuCovariance, imu_cdr};
 use mti_schemas::{FilteredImuSample, RawImuSample};
 use serde::Serialize;
 

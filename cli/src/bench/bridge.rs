@@ -9,7 +9,7 @@ use super::iso::{Instance, sibling};
 use anyhow::{Context, Result, ensure};
 use mti_schemas::config::{ClientConfig, TransportConfig};
 use mti_schemas::time::monotonic_ns;
-use mti_schemas::transport::MAX_BUFFER_SIZE;
+use mti_transport::MAX_BUFFER_SIZE;
 use serde::Deserialize;
 use std::collections::HashMap;
 use std::time::Duration;
