@@ -507,13 +507,16 @@ fn mti_up_supervises_the_bridge_when_the_config_enables_it() -> Result<()> {
     unsafe {
         libc::kill(bridge as libc::pid_t, libc::SIGKILL);
     }
-    until_quiet(
-        &mut remote,
-        Duration::from_millis(300),
-        Duration::from_secs(10),
-    )?;
-    let s = first(&mut remote, Duration::from_secs(10))?;
-    assert!(s.missed_before > 0 && !s.new_session && s.session == session);
+    // (mti up restarts it within its 100 ms backoff: the stream need not go quiet)
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        ensure!(Instant::now() < deadline, "no gap within 10 s of the kill");
+        let s = first(&mut remote, Duration::from_secs(10))?;
+        assert!(!s.new_session && s.session == session);
+        if s.missed_before > 0 {
+            break;
+        }
+    }
     let again = mti_tests::child_named(up.pid(), "mti-bridge").context("no restarted bridge")?;
     assert_ne!(again, bridge);
     Ok(())
