@@ -14,13 +14,19 @@
 
 use iceoryx2::config::Config;
 use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
+use iceoryx2::port::publisher::PublisherCreateError;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use mti_schemas::config::TransportConfig;
 use mti_schemas::device_info::DeviceInfo;
 use mti_schemas::names::{Topic, device_info_service_name, service_name};
+use mti_schemas::stats::DriverStats;
 use std::fmt::Debug;
-use thiserror::Error;
+
+mod error;
+pub use error::{
+    InstanceError, NodeError, OpenError, PortError, ReceiveError, SendError, TransportError,
+};
 
 /// The iceoryx2 service flavour of every port: inter-process, single-threaded ports.
 pub type Ipc = ipc::Service;
@@ -40,46 +46,119 @@ pub use mti_schemas::config::MAX_BUFFER_SIZE;
 pub const MAX_BORROWED: usize = 16;
 /// Subscribers per topic.
 pub const MAX_SUBSCRIBERS: usize = 32;
-/// Publishers per topic (one live, room for a restarting one while the dead is cleaned up).
-pub const MAX_PUBLISHERS: usize = 4;
+/// Publishers per topic: one. A second driver or filter for a device is refused
+/// ([`PortError::Taken`]); a dead one's place is reclaimed by the dead-node cleanup.
+pub const MAX_PUBLISHERS: usize = 1;
+/// Notifiers per topic's event service: the publisher's, and room for a dead one's until the
+/// dead-node cleanup removes it.
+pub const MAX_NOTIFIERS: usize = 4;
 /// Processes per topic.
 pub const MAX_NODES: usize = 48;
 
-/// Why the transport could not be set up.
-#[derive(Debug, Error)]
-pub enum TransportError {
-    /// The prefix is not a valid file name.
-    #[error(
-        "transport.prefix `{0}` is not a valid file name prefix (1 to {MAX_PREFIX_LEN} bytes, no `/`)"
-    )]
-    Prefix(String),
-    /// The root path is not a valid absolute path.
-    #[error(
-        "transport.root_path `{0}` is not a valid path (absolute, at most {MAX_ROOT_PATH_LEN} bytes)"
-    )]
-    RootPath(String),
-    /// A service name could not be formed.
-    #[error("service name `{0}` is invalid")]
-    ServiceName(String),
-    /// iceoryx2 refused an operation.
-    #[error("iceoryx2: {what} `{service}`: {detail}")]
-    Iceoryx {
-        /// What was attempted.
-        what: &'static str,
-        /// The service.
-        service: String,
-        /// iceoryx2's error.
-        detail: String,
-    },
+/// The process that holds a topic's publisher, as iceoryx2 lists its node.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PublisherOwner {
+    /// The node's name (`mti-driver`, `mti-filter` …); empty if the node has no details.
+    pub node: String,
+    /// The process's executable file name.
+    pub executable: String,
+    /// The process id.
+    pub pid: i32,
 }
 
-impl TransportError {
-    /// An iceoryx2 failure of `what` on `service`, keeping iceoryx2's error text.
-    pub fn iceoryx(what: &'static str, service: &str, e: impl Debug) -> Self {
-        TransportError::Iceoryx {
-            what,
-            service: service.to_owned(),
-            detail: format!("{e:?}"),
+impl std::fmt::Display for PublisherOwner {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "node `{}` (pid {}, {})",
+            self.node, self.pid, self.executable
+        )
+    }
+}
+
+/// The live processes that publish on a service, and whether a dead node still holds a port
+/// of it.
+fn publisher_owners<T: Debug + ZeroCopySend + 'static>(
+    service: &publish_subscribe::PortFactory<Ipc, T, ()>,
+) -> (Vec<PublisherOwner>, bool) {
+    use iceoryx2::node::{NodeState, NodeView};
+    use iceoryx2::prelude::PortFactory;
+    let mut ids = Vec::new();
+    service.dynamic_config().list_publishers(|p| {
+        ids.push(p.node_id);
+        CallbackProgression::Continue
+    });
+    let mut owners = Vec::new();
+    let mut dead = false;
+    // a listing failure leaves the owner unnamed; the refusal stands
+    let _ = service.nodes(|state| {
+        match &state {
+            NodeState::Alive(view) if ids.contains(view.id()) => {
+                let details = view.details().as_ref();
+                owners.push(PublisherOwner {
+                    node: details.map(|d| d.name().to_string()).unwrap_or_default(),
+                    executable: details
+                        .map(|d| d.executable().to_string())
+                        .unwrap_or_default(),
+                    pid: details.map_or(0, |d| d.process_id().value()),
+                });
+            }
+            NodeState::Dead(_) => dead = true,
+            _ => {}
+        }
+        CallbackProgression::Continue
+    });
+    (owners, dead)
+}
+
+/// How long a publisher's creation waits for the dead-node cleanup of a killed predecessor.
+const RECLAIM_WAIT: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// Creates the one publisher of a service with `build`. If the service has one already, a dead
+/// node's is reclaimed (the dead-node cleanup, retried for up to 2 s) and a live process's is a
+/// [`PortError::Taken`] naming it.
+fn sole_publisher<T: Debug + ZeroCopySend + 'static>(
+    node: &Node<Ipc>,
+    name: &str,
+    service: &publish_subscribe::PortFactory<Ipc, T, ()>,
+    build: impl Fn() -> Result<iceoryx2::port::publisher::Publisher<Ipc, T, ()>, PublisherCreateError>,
+) -> Result<iceoryx2::port::publisher::Publisher<Ipc, T, ()>, PortError> {
+    let deadline = std::time::Instant::now() + RECLAIM_WAIT;
+    loop {
+        match build() {
+            Ok(p) => return Ok(p),
+            Err(PublisherCreateError::ExceedsMaxSupportedPublishers) => {
+                let (owners, dead) = publisher_owners(service);
+                if let Some(owner) = owners.into_iter().next() {
+                    return Err(PortError::Taken {
+                        service: name.to_owned(),
+                        owner,
+                    });
+                }
+                if std::time::Instant::now() >= deadline {
+                    return Err(PortError::Publisher {
+                        service: name.to_owned(),
+                        source: PublisherCreateError::ExceedsMaxSupportedPublishers,
+                    });
+                }
+                if dead {
+                    let cleanup = node.blocking_cleanup_dead_nodes(DEAD_NODE_CLEANUP_WAIT);
+                    tracing::info!(
+                        service = name,
+                        dead_nodes = cleanup.cleanups,
+                        "reclaimed the publisher of a dead node"
+                    );
+                } else {
+                    // the holder is going away (or is not listed yet): look again shortly
+                    std::thread::sleep(std::time::Duration::from_millis(10));
+                }
+            }
+            Err(source) => {
+                return Err(PortError::Publisher {
+                    service: name.to_owned(),
+                    source,
+                });
+            }
         }
     }
 }
@@ -91,27 +170,27 @@ pub const MAX_ROOT_PATH_LEN: usize = 128;
 
 /// Builds the iceoryx2 config of a `[transport]` section, starting from iceoryx2's built-in
 /// defaults (not a global config file, so every process sees the same).
-pub fn iceoryx_config(t: &TransportConfig) -> Result<Config, TransportError> {
+pub fn iceoryx_config(t: &TransportConfig) -> Result<Config, InstanceError> {
     // iceoryx2 paths hold at most 255 bytes and it aborts on longer ones: the node folders and
     // tags under the root path take about 90 bytes besides the root and the prefix
     if t.prefix.len() > MAX_PREFIX_LEN {
-        return Err(TransportError::Prefix(t.prefix.clone()));
+        return Err(InstanceError::Prefix(t.prefix.clone()));
     }
     if t.root_path.len() > MAX_ROOT_PATH_LEN {
-        return Err(TransportError::RootPath(t.root_path.clone()));
+        return Err(InstanceError::RootPath(t.root_path.clone()));
     }
     let mut config = Config::default();
     config.global.prefix =
-        FileName::new(t.prefix.as_bytes()).map_err(|_| TransportError::Prefix(t.prefix.clone()))?;
+        FileName::new(t.prefix.as_bytes()).map_err(|_| InstanceError::Prefix(t.prefix.clone()))?;
     let mut root = t.root_path.clone();
     if !root.ends_with('/') {
         root.push('/');
     }
     if !root.starts_with('/') {
-        return Err(TransportError::RootPath(t.root_path.clone()));
+        return Err(InstanceError::RootPath(t.root_path.clone()));
     }
     let path =
-        Path::new(root.as_bytes()).map_err(|_| TransportError::RootPath(t.root_path.clone()))?;
+        Path::new(root.as_bytes()).map_err(|_| InstanceError::RootPath(t.root_path.clone()))?;
     config.global.set_root_path(&path);
     // Dead-node cleanup, pinned here rather than left to iceoryx2's defaults: a process
     // killed with SIGKILL leaves its node and ports behind, and nothing may stop the next
@@ -131,8 +210,10 @@ const DEAD_NODE_CLEANUP_WAIT: std::time::Duration = std::time::Duration::from_se
 /// process's services; logs how many it cleaned up. Signal handling is left to the process
 /// (iceoryx2's own handler would fight the binaries' Ctrl-C handling).
 pub fn create_node(config: &Config, name: &str) -> Result<Node<Ipc>, TransportError> {
-    let node_name =
-        NodeName::new(name).map_err(|e| TransportError::iceoryx("node name", name, e))?;
+    let node_name = NodeName::new(name).map_err(|source| NodeError::Name {
+        name: name.to_owned(),
+        source,
+    })?;
     // owner-only instance: the root path 0700 before the node, the management segment after
     owner_only_root(config)?;
     let node = NodeBuilder::new()
@@ -140,7 +221,10 @@ pub fn create_node(config: &Config, name: &str) -> Result<Node<Ipc>, TransportEr
         .config(config)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Ipc>()
-        .map_err(|e| TransportError::iceoryx("create node", name, e))?;
+        .map_err(|source| NodeError::Create {
+            name: name.to_owned(),
+            source,
+        })?;
     owner_only_mgmt_segment(config);
     let cleanup = node.blocking_cleanup_dead_nodes(DEAD_NODE_CLEANUP_WAIT);
     if cleanup.cleanups > 0 {
@@ -172,10 +256,13 @@ pub fn owner_only(mode: u32) -> bool {
 /// too), narrowed if it is ours and has group or other bits. iceoryx2 creates its folders in
 /// it with 0750, so this keeps everything below it from other users. A root of another user
 /// is left as it is (iceoryx2 then reports what it cannot do there).
-fn owner_only_root(config: &Config) -> Result<(), TransportError> {
+fn owner_only_root(config: &Config) -> Result<(), InstanceError> {
     use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
     let root = config.global.root_path().to_string();
-    let fail = |e: std::io::Error| TransportError::RootPath(format!("{root}: {e}"));
+    let fail = |source: std::io::Error| InstanceError::RootPathIo {
+        path: root.clone(),
+        source,
+    };
     let dir = std::path::Path::new(&root);
     if !dir.exists() {
         std::fs::DirBuilder::new()
@@ -186,7 +273,7 @@ fn owner_only_root(config: &Config) -> Result<(), TransportError> {
     }
     let meta = std::fs::metadata(dir).map_err(fail)?;
     if !meta.is_dir() {
-        return Err(TransportError::RootPath(format!("{root}: not a directory")));
+        return Err(InstanceError::RootPathNotDirectory(root));
     }
     // SAFETY: geteuid has no preconditions and cannot fail.
     let me = unsafe { libc::geteuid() };
@@ -242,12 +329,15 @@ pub fn open_topic<T: Debug + ZeroCopySend + 'static>(
     node: &Node<Ipc>,
     device: &str,
     topic: Topic,
-) -> Result<TopicServices<T>, TransportError> {
+) -> Result<TopicServices<T>, OpenError> {
     let name = service_name(device, topic);
-    let service_name: ServiceName = name
-        .as_str()
-        .try_into()
-        .map_err(|_| TransportError::ServiceName(name.clone()))?;
+    let service_name: ServiceName =
+        name.as_str()
+            .try_into()
+            .map_err(|source| OpenError::ServiceName {
+                name: name.clone(),
+                source,
+            })?;
     let data = node
         .service_builder(&service_name)
         .publish_subscribe::<T>()
@@ -259,18 +349,24 @@ pub fn open_topic<T: Debug + ZeroCopySend + 'static>(
         .max_publishers(MAX_PUBLISHERS)
         .max_nodes(MAX_NODES)
         .open_or_create()
-        .map_err(|e| TransportError::iceoryx("open publish-subscribe service", &name, e))?;
+        .map_err(|source| OpenError::PublishSubscribe {
+            service: name.clone(),
+            source,
+        })?;
     let event = node
         .service_builder(&service_name)
         .event()
-        .max_notifiers(MAX_PUBLISHERS)
+        .max_notifiers(MAX_NOTIFIERS)
         .max_listeners(MAX_SUBSCRIBERS)
         .max_nodes(MAX_NODES)
         .notifier_created_event(EventId::new(EVENT_PUBLISHER_UP))
         .notifier_dropped_event(EventId::new(EVENT_PUBLISHER_DOWN))
         .notifier_dead_event(EventId::new(EVENT_PUBLISHER_DEAD))
         .open_or_create()
-        .map_err(|e| TransportError::iceoryx("open event service", &name, e))?;
+        .map_err(|source| OpenError::Event {
+            service: name.clone(),
+            source,
+        })?;
     Ok(TopicServices { name, data, event })
 }
 
@@ -317,19 +413,23 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> TopicPublisher<T> {
             Delivery::RealTime => BackpressureStrategy::DiscardData,
             Delivery::Lossless => BackpressureStrategy::RetryUntilDelivered,
         };
-        let publisher = services
-            .data
-            .publisher_builder()
-            .max_loaned_samples(2)
-            .backpressure_strategy(strategy)
-            .create()
-            .map_err(|e| TransportError::iceoryx("create publisher", &services.name, e))?;
+        let publisher = sole_publisher(node, &services.name, &services.data, || {
+            services
+                .data
+                .publisher_builder()
+                .max_loaned_samples(2)
+                .backpressure_strategy(strategy)
+                .create()
+        })?;
         let notifier = services
             .event
             .notifier_builder()
             .default_event_id(EventId::new(EVENT_SAMPLE))
             .create()
-            .map_err(|e| TransportError::iceoryx("create notifier", &services.name, e))?;
+            .map_err(|source| PortError::Notifier {
+                service: services.name.clone(),
+                source,
+            })?;
         Ok(Self {
             publisher,
             notifier,
@@ -345,21 +445,30 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> TopicPublisher<T> {
         self.services.data.dynamic_config().number_of_subscribers()
     }
 
-    fn send(&self, value: T) -> Result<usize, TransportError> {
+    fn send(&self, value: T) -> Result<usize, SendError> {
         let slot = self
             .publisher
             .loan_uninit()
-            .map_err(|e| TransportError::iceoryx("loan sample", &self.services.name, e))?;
+            .map_err(|source| SendError::Loan {
+                service: self.services.name.clone(),
+                source,
+            })?;
         slot.write_payload(value)
             .send()
-            .map_err(|e| TransportError::iceoryx("send sample", &self.services.name, e))
+            .map_err(|source| SendError::Send {
+                service: self.services.name.clone(),
+                source,
+            })
     }
 
-    fn notify(&self) -> Result<(), TransportError> {
+    fn notify(&self) -> Result<(), SendError> {
         self.notifier
             .notify()
             .map(|_| ())
-            .map_err(|e| TransportError::iceoryx("notify", &self.services.name, e))
+            .map_err(|source| SendError::Notify {
+                service: self.services.name.clone(),
+                source,
+            })
     }
 
     /// Writes one sample into a loaned shared-memory slot, sends it and notifies. `fill` may
@@ -371,18 +480,24 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> TopicPublisher<T> {
     /// got the sample than are registered, it is sent again (after a notification, so the late
     /// one wakes and connects) until all have it, for up to 2 s. Subscribers that already had
     /// it see a repeated `seq`, which they discard and count.
-    pub fn publish(&self, sample: T, fill: impl FnOnce(&mut T)) -> Result<usize, TransportError> {
+    pub fn publish(&self, sample: T, fill: impl FnOnce(&mut T)) -> Result<usize, SendError> {
         let mut value = sample;
         // loan first, so that `fill` (which stamps `publish_ns`) runs right before the send
         let slot = self
             .publisher
             .loan_uninit()
-            .map_err(|e| TransportError::iceoryx("loan sample", &self.services.name, e))?;
+            .map_err(|source| SendError::Loan {
+                service: self.services.name.clone(),
+                source,
+            })?;
         fill(&mut value);
         let mut delivered = slot
             .write_payload(value)
             .send()
-            .map_err(|e| TransportError::iceoryx("send sample", &self.services.name, e))?;
+            .map_err(|source| SendError::Send {
+                service: self.services.name.clone(),
+                source,
+            })?;
         if self.delivery == Delivery::Lossless && delivered < self.subscribers() {
             let registered = self.subscribers();
             if self.gave_up_at.get() != Some(registered) {
@@ -404,21 +519,20 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> TopicPublisher<T> {
     }
 }
 
-/// Opens (or creates) a device's information service `mti/<device>/device`: safe overflow, a
-/// queue of one and a history of one, so a subscriber always holds the latest and one that
-/// comes late gets it when the publisher next sends (the driver sends once a second).
-fn open_device_info(
+/// Opens (or creates) a latest-value service (`mti/<device>/device`, `mti/<device>/stats`):
+/// safe overflow, a queue of one and a history of one, so a subscriber always holds the latest
+/// and one that comes late gets it when the publisher next sends (the driver sends once a
+/// second).
+fn open_latest<T: Debug + ZeroCopySend + 'static>(
     node: &Node<Ipc>,
-    device: &str,
-) -> Result<(String, publish_subscribe::PortFactory<Ipc, DeviceInfo, ()>), TransportError> {
-    let name = device_info_service_name(device);
-    let service_name: ServiceName = name
-        .as_str()
-        .try_into()
-        .map_err(|_| TransportError::ServiceName(name.clone()))?;
-    let service = node
-        .service_builder(&service_name)
-        .publish_subscribe::<DeviceInfo>()
+    name: &str,
+) -> Result<publish_subscribe::PortFactory<Ipc, T, ()>, OpenError> {
+    let service_name: ServiceName = name.try_into().map_err(|source| OpenError::ServiceName {
+        name: name.to_owned(),
+        source,
+    })?;
+    node.service_builder(&service_name)
+        .publish_subscribe::<T>()
         .enable_safe_overflow(true)
         .subscriber_max_buffer_size(1)
         .subscriber_max_borrowed_samples(1)
@@ -427,79 +541,128 @@ fn open_device_info(
         .max_publishers(MAX_PUBLISHERS)
         .max_nodes(MAX_NODES)
         .open_or_create()
-        .map_err(|e| TransportError::iceoryx("open publish-subscribe service", &name, e))?;
-    Ok((name, service))
+        .map_err(|source| OpenError::PublishSubscribe {
+            service: name.to_owned(),
+            source,
+        })
 }
 
-/// The driver's end of `mti/<device>/device`.
-pub struct DeviceInfoPublisher {
-    publisher: iceoryx2::port::publisher::Publisher<Ipc, DeviceInfo, ()>,
+/// The one publisher of a latest-value service: each sample replaces what every subscriber
+/// holds.
+pub struct LatestPublisher<T: Debug + ZeroCopySend + 'static> {
+    publisher: iceoryx2::port::publisher::Publisher<Ipc, T, ()>,
     name: String,
-    _service: publish_subscribe::PortFactory<Ipc, DeviceInfo, ()>,
+    _service: publish_subscribe::PortFactory<Ipc, T, ()>,
 }
 
-impl DeviceInfoPublisher {
-    /// Creates the publisher of `device`'s information.
-    pub fn create(node: &Node<Ipc>, device: &str) -> Result<Self, TransportError> {
-        let (name, service) = open_device_info(node, device)?;
-        let publisher = service
-            .publisher_builder()
-            .max_loaned_samples(1)
-            .create()
-            .map_err(|e| TransportError::iceoryx("create publisher", &name, e))?;
+impl<T: Debug + ZeroCopySend + Copy + 'static> LatestPublisher<T> {
+    /// Creates the publisher of the service `name` (refused while another process has it).
+    pub fn create(node: &Node<Ipc>, name: &str) -> Result<Self, TransportError> {
+        let service = open_latest::<T>(node, name)?;
+        let publisher = sole_publisher(node, name, &service, || {
+            service.publisher_builder().max_loaned_samples(1).create()
+        })?;
         Ok(Self {
             publisher,
-            name,
+            name: name.to_owned(),
             _service: service,
         })
     }
 
-    /// Sends `info` (it replaces what every subscriber holds).
-    pub fn publish(&self, info: &DeviceInfo) -> Result<(), TransportError> {
+    /// Sends `value` (it replaces what every subscriber holds).
+    pub fn publish(&self, value: &T) -> Result<(), SendError> {
         let slot = self
             .publisher
             .loan_uninit()
-            .map_err(|e| TransportError::iceoryx("loan sample", &self.name, e))?;
-        slot.write_payload(*info)
+            .map_err(|source| SendError::Loan {
+                service: self.name.clone(),
+                source,
+            })?;
+        slot.write_payload(*value)
             .send()
             .map(|_| ())
-            .map_err(|e| TransportError::iceoryx("send sample", &self.name, e))
+            .map_err(|source| SendError::Send {
+                service: self.name.clone(),
+                source,
+            })
     }
 }
 
-/// A reader of `mti/<device>/device`.
-pub struct DeviceInfoSubscriber {
-    subscriber: iceoryx2::port::subscriber::Subscriber<Ipc, DeviceInfo, ()>,
+/// A reader of a latest-value service.
+pub struct LatestSubscriber<T: Debug + ZeroCopySend + 'static> {
+    subscriber: iceoryx2::port::subscriber::Subscriber<Ipc, T, ()>,
     name: String,
-    _service: publish_subscribe::PortFactory<Ipc, DeviceInfo, ()>,
+    _service: publish_subscribe::PortFactory<Ipc, T, ()>,
 }
 
-impl DeviceInfoSubscriber {
-    /// Subscribes to `device`'s information (before or after the driver starts).
-    pub fn create(node: &Node<Ipc>, device: &str) -> Result<Self, TransportError> {
-        let (name, service) = open_device_info(node, device)?;
+impl<T: Debug + ZeroCopySend + Copy + 'static> LatestSubscriber<T> {
+    /// Subscribes to the service `name` (before or after its publisher starts).
+    pub fn create(node: &Node<Ipc>, name: &str) -> Result<Self, TransportError> {
+        let service = open_latest::<T>(node, name)?;
         let subscriber = service
             .subscriber_builder()
             .buffer_size(1)
             .create()
-            .map_err(|e| TransportError::iceoryx("create subscriber", &name, e))?;
+            .map_err(|source| PortError::Subscriber {
+                service: name.to_owned(),
+                source,
+            })?;
         Ok(Self {
             subscriber,
-            name,
+            name: name.to_owned(),
             _service: service,
         })
     }
 
-    /// The newest information received since the last call, if any.
-    pub fn latest(&self) -> Result<Option<DeviceInfo>, TransportError> {
+    /// The newest value received since the last call, if any (also one sent just before its
+    /// publisher stopped).
+    pub fn latest(&self) -> Result<Option<T>, ReceiveError> {
         let mut last = None;
-        while let Some(sample) = self
-            .subscriber
-            .receive()
-            .map_err(|e| TransportError::iceoryx("receive", &self.name, e))?
+        while let Some(sample) =
+            self.subscriber
+                .receive()
+                .map_err(|source| ReceiveError::Receive {
+                    service: self.name.clone(),
+                    source,
+                })?
         {
             last = Some(*sample.payload());
         }
         Ok(last)
     }
 }
+
+/// The driver's end of `mti/<device>/device`.
+pub struct DeviceInfoPublisher(LatestPublisher<DeviceInfo>);
+
+impl DeviceInfoPublisher {
+    /// Creates the publisher of `device`'s information.
+    pub fn create(node: &Node<Ipc>, device: &str) -> Result<Self, TransportError> {
+        LatestPublisher::create(node, &device_info_service_name(device)).map(Self)
+    }
+
+    /// Sends `info` (it replaces what every subscriber holds).
+    pub fn publish(&self, info: &DeviceInfo) -> Result<(), SendError> {
+        self.0.publish(info)
+    }
+}
+
+/// A reader of `mti/<device>/device`.
+pub struct DeviceInfoSubscriber(LatestSubscriber<DeviceInfo>);
+
+impl DeviceInfoSubscriber {
+    /// Subscribes to `device`'s information (before or after the driver starts).
+    pub fn create(node: &Node<Ipc>, device: &str) -> Result<Self, TransportError> {
+        LatestSubscriber::create(node, &device_info_service_name(device)).map(Self)
+    }
+
+    /// The newest information received since the last call, if any.
+    pub fn latest(&self) -> Result<Option<DeviceInfo>, ReceiveError> {
+        self.0.latest()
+    }
+}
+
+/// The driver's end of `mti/<device>/stats`.
+pub type StatsPublisher = LatestPublisher<DriverStats>;
+/// A reader of `mti/<device>/stats`.
+pub type StatsSubscriber = LatestSubscriber<DriverStats>;

@@ -496,6 +496,21 @@ impl SerialSource {
 }
 
 impl Source for SerialSource {
+    fn fill_stats(&self, out: &mut mti_schemas::stats::DriverStats) {
+        let s = self.stats();
+        out.samples = s.samples;
+        out.lost_frames = s.lost_frames;
+        out.duplicate_frames = s.duplicate_frames;
+        out.bad_mtdata2 = s.bad_mtdata2;
+        out.frames = s.decoder.frames;
+        out.bad_checksums = s.decoder.bad_checksums;
+        out.bad_headers = s.decoder.bad_headers;
+        out.bytes_skipped = s.decoder.bytes_skipped;
+        out.bytes_consumed = s.decoder.bytes_consumed;
+        out.reconnects = s.reconnects;
+        out.device_restarts = s.device_restarts;
+    }
+
     fn metadata(&self) -> std::collections::BTreeMap<String, String> {
         let mut m = std::collections::BTreeMap::new();
         let port = self.port_in_use.as_ref().unwrap_or(&self.settings.port);
@@ -513,7 +528,10 @@ impl Source for SerialSource {
         m
     }
 
-    fn next_sample(&mut self, stop: &AtomicBool) -> anyhow::Result<Option<SourceSample>> {
+    fn next_sample(
+        &mut self,
+        stop: &AtomicBool,
+    ) -> Result<Option<SourceSample>, super::SourceError> {
         loop {
             if let Some(s) = self.pending.pop_front() {
                 return Ok(Some(s));
