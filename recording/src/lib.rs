@@ -16,6 +16,7 @@ use std::path::{Path, PathBuf};
 use thiserror::Error;
 
 mod reader;
+pub mod ros2_imu;
 pub use reader::{RawStream, Recording, read, read_raw, read_salvage, stream_raw};
 
 /// Name of the metadata record holding what the recorder knew (device id, product code,

@@ -6,6 +6,7 @@
 //! order. A file without a summary (cut, or written by a tool that leaves it out) is read
 //! linearly, which is also how a cut file is salvaged.
 
+use super::ros2_imu::{IMU_SCHEMA_NAME, decode_imu};
 use super::{ImuTruth, METADATA_NAME, RecordingError};
 use mcap::read::{Options, Summary};
 use mti_schemas::{FilteredImuSample, RawImuSample};
@@ -27,7 +28,9 @@ pub struct Recording {
 
 /// Reads the `raw`, `filtered` and `truth` channels of `path` (of `device`, or of the first
 /// device found when `None`), validating the chunk CRCs. The `imu` channel is derived from
-/// `raw` and not read back. A cut or damaged file is an error.
+/// `raw` and not read back. A file without an mti `raw` channel (a rosbag2 MCAP of another
+/// driver) gives its first `sensor_msgs/msg/Imu` CDR channel as `raw` instead (`seq` from 0
+/// in file order, one session, stamps from the headers). A cut or damaged file is an error.
 pub fn read(path: &Path, device: Option<&str>) -> Result<Recording, RecordingError> {
     read_with(path, device, false, true).map(|(r, _)| r)
 }
@@ -53,6 +56,24 @@ enum Kind {
     Raw,
     Filtered,
     Truth,
+    /// A ROS 2 `sensor_msgs/msg/Imu` CDR channel, read as `raw`.
+    RosImu,
+}
+
+/// The session given to samples read from a ROS 2 Imu channel.
+const ROS_SESSION: u64 = 1;
+
+/// Whether a channel carries `sensor_msgs/msg/Imu` in CDR.
+fn is_ros_imu(c: &mcap::Channel) -> bool {
+    c.message_encoding == "cdr" && c.schema.as_ref().is_some_and(|s| s.name == IMU_SCHEMA_NAME)
+}
+
+/// Numbers samples read from a ROS 2 channel in file order.
+fn number(raw: &mut [RawImuSample], first: u64) {
+    for (i, s) in raw.iter_mut().enumerate() {
+        s.seq = first + i as u64;
+        s.packet_counter = s.seq;
+    }
 }
 
 impl Kind {
@@ -93,6 +114,15 @@ fn decode_into(
         Kind::Truth => out
             .truth
             .push(serde_json::from_slice(data).map_err(decode_err)?),
+        Kind::RosImu => {
+            let m = decode_imu(data).map_err(|e| RecordingError::Decode {
+                path: path.to_owned(),
+                topic: message.channel.topic.clone(),
+                sequence: message.sequence,
+                source: serde::de::Error::custom(e),
+            })?;
+            out.raw.push(m.to_raw(0, ROS_SESSION));
+        }
     }
     Ok(())
 }
@@ -212,11 +242,26 @@ impl Plan {
         let chosen = device
             .or_else(|| found.first().map(|&(_, dev, _)| dev))
             .map(str::to_owned);
-        let channels: Vec<(u16, Kind)> = found
+        let mut channels: Vec<(u16, Kind)> = found
             .iter()
             .filter(|&&(_, dev, _)| Some(dev) == chosen.as_deref())
             .map(|&(id, _, kind)| (id, kind))
             .collect();
+        let mut chosen = chosen;
+        // only a file with no mti raw channel of any device (our own recordings carry a CDR
+        // Imu channel beside their raw one)
+        if !found.iter().any(|&(_, _, k)| k == Kind::Raw)
+            && let Some(id) = summary
+                .channels
+                .iter()
+                .filter(|(_, c)| is_ros_imu(c))
+                .map(|(&id, _)| id)
+                .min()
+        {
+            // no mti raw channel: the first ROS 2 Imu channel stands for it
+            channels = vec![(id, Kind::RosImu)];
+            chosen = None;
+        }
         let mut chunks: Vec<mcap::records::ChunkIndex> = summary
             .chunk_indexes
             .iter()
@@ -315,6 +360,9 @@ fn read_indexed(
         out.filtered.extend(part.filtered);
         out.truth.extend(part.truth);
     }
+    if plan.channels.iter().any(|&(_, k)| k == Kind::RosImu) {
+        number(&mut out.raw, 0);
+    }
     if !(out.raw.is_empty() && out.filtered.is_empty() && out.truth.is_empty()) {
         out.device.clone_from(&plan.device);
     }
@@ -394,7 +442,7 @@ pub fn stream_raw(path: &Path, device: Option<&str>) -> Result<RawStream, Record
     let expected = plan.summary.stats.as_ref().map(|st| {
         plan.channels
             .iter()
-            .filter(|&&(_, k)| k == Kind::Raw)
+            .filter(|&&(_, k)| k == Kind::Raw || k == Kind::RosImu)
             .filter_map(|(id, _)| st.channel_message_counts.get(id))
             .sum()
     });
@@ -402,8 +450,16 @@ pub fn stream_raw(path: &Path, device: Option<&str>) -> Result<RawStream, Record
     std::thread::Builder::new()
         .name("mcap-decode".to_owned())
         .spawn(move || {
+            let ros = plan.channels.iter().any(|&(_, k)| k == Kind::RosImu);
+            let mut next_seq = 0;
             for chunk in plan.chunks.chunks(1) {
-                let batch = plan.decode(&file, &bytes, chunk).map(|r| r.raw);
+                let batch = plan.decode(&file, &bytes, chunk).map(|mut r| {
+                    if ros {
+                        number(&mut r.raw, next_seq);
+                        next_seq += r.raw.len() as u64;
+                    }
+                    r.raw
+                });
                 let failed = batch.is_err();
                 if tx.send(batch).is_err() || failed {
                     return;
@@ -441,6 +497,10 @@ fn read_linear(
     };
     let mut out = Recording::default();
     let mut complete = true;
+    // a ROS 2 Imu channel, used as raw if the file has no mti raw channel
+    let mut ros = Recording::default();
+    let mut ros_channel: Option<u16> = None;
+    let mut saw_raw = false;
     for message in mcap::MessageStream::new_with_options(bytes, options).map_err(mc)? {
         let m = match message {
             Ok(m) => m,
@@ -451,8 +511,12 @@ fn read_linear(
             Err(e) => return Err(mc(e)),
         };
         let Some((dev, kind)) = Kind::of_topic(&m.channel.topic, all_channels) else {
+            if is_ros_imu(&m.channel) && *ros_channel.get_or_insert(m.channel.id) == m.channel.id {
+                decode_into(&mut ros, Kind::RosImu, path, &m)?;
+            }
             continue;
         };
+        saw_raw |= kind == Kind::Raw;
         match (&out.device, device) {
             (_, Some(want)) if want != dev => continue,
             (Some(seen), None) if seen != dev => continue,
@@ -462,6 +526,10 @@ fn read_linear(
         if out.device.is_none() {
             out.device = Some(dev.to_owned());
         }
+    }
+    if !saw_raw && !ros.raw.is_empty() {
+        number(&mut ros.raw, 0);
+        out.raw = ros.raw;
     }
     Ok((out, complete))
 }
