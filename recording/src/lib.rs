@@ -17,6 +17,7 @@ use thiserror::Error;
 
 mod reader;
 pub mod ros2_imu;
+pub mod rosbag2;
 pub use reader::{RawStream, Recording, read, read_raw, read_salvage, stream_raw};
 
 /// Name of the metadata record holding what the recorder knew (device id, product code,

@@ -147,3 +147,95 @@ fn a_rosbags_imu_bag_goes_through_allan_offline_and_replay_like_our_recording() 
     }
     Ok(())
 }
+
+#[test]
+fn rosbags_opens_mti_record_ros2_output_with_types_counts_and_stamps() -> Result<()> {
+    if !python_has("rosbags")? {
+        eprintln!("SKIPPED: python3 cannot import rosbags (pip install -r tests/requirements.txt)");
+        return Ok(());
+    }
+    let inst = Instance::new("[driver]\nrate = 200.0\n")?;
+    let _driver = inst.spawn("mti-driver", &["--seed", "4"])?;
+    let _filter = inst.spawn("mti-filter", &[])?;
+    let bag = inst.dir().join("bag");
+    run(
+        &inst,
+        "mti",
+        &[
+            "record",
+            "--ros2",
+            "-o",
+            &bag.display().to_string(),
+            "--duration",
+            "3",
+        ],
+    )?;
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/check_rosbag2.py");
+    let out = Command::new("python3").arg(&script).arg(&bag).output()?;
+    ensure!(
+        out.status.success(),
+        "check_rosbag2.py: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout)?;
+    let mut total = 0;
+    for topic in ["/imu/data_raw", "/imu/data"] {
+        let t = &v["topics"][topic];
+        assert_eq!(t["type"], "sensor_msgs/msg/Imu", "{topic}");
+        let stamps: Vec<u64> = t["stamps"]
+            .as_array()
+            .context("stamps")?
+            .iter()
+            .filter_map(|x| x.as_u64())
+            .collect();
+        let n = stamps.len() as u64;
+        assert_eq!(t["count_metadata"].as_u64(), Some(n), "{topic}: counts");
+        assert!(n >= 400, "{topic}: only {n} messages in 3 s at 200 Hz");
+        total += n;
+        // header stamps: the samples' instants on the wall clock, rising, 5 ms apart on
+        // average, equal to the log times
+        let log: Vec<u64> = t["log_times"]
+            .as_array()
+            .context("log times")?
+            .iter()
+            .filter_map(|x| x.as_u64())
+            .collect();
+        assert_eq!(log, stamps, "{topic}: log times");
+        assert!(
+            stamps.windows(2).all(|w| w[1] > w[0]),
+            "{topic}: stamps not rising"
+        );
+        let mean = (stamps[stamps.len() - 1] - stamps[0]) as f64 / (n - 1) as f64;
+        assert!(
+            (mean - 5e6).abs() < 2.5e5,
+            "{topic}: mean spacing {mean} ns"
+        );
+        let now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)?
+            .as_nanos() as u64;
+        assert!(
+            now.abs_diff(stamps[0]) < 600_000_000_000,
+            "{topic}: not a wall-clock stamp"
+        );
+        assert_eq!(t["qos"][0]["reliability"], 1);
+        assert_eq!(t["qos"][0]["durability"], 2);
+    }
+    assert_eq!(v["message_count"].as_u64(), Some(total));
+    // our own reader takes the bag's first Imu channel as raw: the same values rosbags decoded
+    let file = bag_file(&bag)?;
+    let ours = read(&file, None)?.raw;
+    let gyr = v["topics"]["/imu/data_raw"]["gyr"]
+        .as_array()
+        .context("gyr")?;
+    assert_eq!(ours.len(), gyr.len());
+    for (s, g) in ours.iter().zip(gyr) {
+        let g: Vec<f64> = g
+            .as_array()
+            .context("gyr")?
+            .iter()
+            .filter_map(|x| x.as_f64())
+            .collect();
+        assert_eq!(s.gyr.to_vec(), g);
+    }
+    Ok(())
+}

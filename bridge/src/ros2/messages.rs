@@ -4,7 +4,6 @@
 //! `Temperature` are serialized by `cdr-encoding` from serde structs.
 
 use mti_recording::{ImuCovariance, imu_cdr};
-use mti_schemas::flags::present;
 use mti_schemas::{FilteredImuSample, RawImuSample};
 use serde::Serialize;
 
@@ -92,15 +91,7 @@ pub fn imu_from_filtered(
     v: &Variances,
     out: &mut Vec<u8>,
 ) {
-    let as_raw = RawImuSample {
-        seq: s.seq,
-        session: s.session,
-        stamp_ns: s.stamp_ns,
-        present: s.present & !present::QUAT,
-        acc: s.acc,
-        gyr: s.gyr,
-        ..Default::default()
-    };
+    let as_raw = mti_recording::rosbag2::filtered_as_raw(s);
     imu_cdr(&as_raw, wall_stamp_ns, frame_id, &v.imu, out);
 }
 
@@ -145,6 +136,7 @@ pub fn temperature(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use mti_schemas::flags::present;
     use proptest::prelude::*;
 
     fn vars() -> Variances {

@@ -25,6 +25,10 @@ pub struct RecordArgs {
     /// Topics to record, comma separated: raw, filtered.
     #[arg(long, value_delimiter = ',', default_value = "raw,filtered")]
     topics: Vec<mti_schemas::names::Topic>,
+    /// Write a rosbag2 bag instead (OUTPUT is its folder): `sensor_msgs/msg/Imu` CDR on
+    /// /imu/data_raw and /imu/data, profile ros2, offered QoS, metadata.yaml.
+    #[arg(long)]
+    ros2: bool,
 }
 
 /// Runs `mti record`.
@@ -34,6 +38,9 @@ pub fn run(common: &Common, args: RecordArgs) -> Result<()> {
     let driver: DriverConfig = file.section("driver")?;
     if let Some(s) = args.duration {
         mti_schemas::config::check_range("command line", "--duration", s, 1e-3, 1e9)?;
+    }
+    if args.ros2 {
+        return record_ros2(common, &args, &driver);
     }
     let client = common.client()?;
     let want_raw = args.topics.contains(&Topic::Raw);
@@ -110,6 +117,59 @@ pub fn run(common: &Common, args: RecordArgs) -> Result<()> {
             "samples were missed while recording"
         );
     }
+    Ok(())
+}
+
+/// `mti record --ros2`: the topics as a rosbag2 bag.
+fn record_ros2(common: &Common, args: &RecordArgs, driver: &DriverConfig) -> Result<()> {
+    use mti_recording::rosbag2::{Ros2Recorder, Ros2Topics};
+    use mti_schemas::names::Topic;
+    let client = common.client()?;
+    let mut raw = client.subscribe_raw()?;
+    let mut filtered = client.subscribe_filtered()?;
+    raw.set_reject_invalid(false);
+    filtered.set_reject_invalid(false);
+    let stop = stop_flag()?;
+    let cov = ImuCovariance::from_density(
+        driver.noise.gyr.noise_density,
+        driver.noise.acc.noise_density,
+        driver.rate,
+    );
+    let frame = format!("{}_imu", common.device);
+    let mut rec = Ros2Recorder::create(&args.output, Ros2Topics::default(), &frame, cov)
+        .with_context(|| format!("creating the bag {}", args.output.display()))?;
+    let until = args
+        .duration
+        .map(|s| Instant::now() + Duration::from_secs_f64(s.max(0.0)));
+    let (want_raw, want_filtered) = (
+        args.topics.contains(&Topic::Raw),
+        args.topics.contains(&Topic::Filtered),
+    );
+    while !stop.load(Ordering::Relaxed) && until.is_none_or(|u| Instant::now() < u) {
+        mti_client::wait_any(&[&raw, &filtered], Duration::from_millis(50))?;
+        for s in raw.drain() {
+            let s = s?;
+            if want_raw {
+                rec.raw(&s)?;
+            }
+        }
+        for s in filtered.drain() {
+            let s = s?;
+            if want_filtered {
+                rec.filtered(&s)?;
+            }
+        }
+    }
+    let [r, f] = rec
+        .finish()
+        .with_context(|| format!("finishing {}", args.output.display()))?;
+    let (rs, fs) = (raw.stats(), filtered.stats());
+    eprintln!(
+        "{}: rosbag2 bag, /imu/data_raw {r} /imu/data {f} messages; missed raw {} filtered {}",
+        args.output.display(),
+        rs.missed,
+        fs.missed
+    );
     Ok(())
 }
 
