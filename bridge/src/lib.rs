@@ -52,6 +52,25 @@ pub enum BridgeError {
     },
 }
 
+// Each transport operation's own error, kept as the transport's error.
+macro_rules! transport_error {
+    ($($e:ident),*) => {$(
+        impl From<mti_transport::$e> for BridgeError {
+            fn from(e: mti_transport::$e) -> Self {
+                BridgeError::Transport(e.into())
+            }
+        }
+    )*};
+}
+transport_error!(
+    InstanceError,
+    NodeError,
+    OpenError,
+    PortError,
+    SendError,
+    ReceiveError
+);
+
 /// The covariance diagonals of the ROS 2 messages from the device's noise figures (the
 /// `[driver.noise]` densities at the `[driver] rate`, as recordings take them).
 pub fn variances(
