@@ -48,7 +48,8 @@ pub struct BridgeConfig {
     pub connect: Vec<String>,
     /// zenoh endpoints to listen on, such as `tcp/0.0.0.0:7447`.
     pub listen: Vec<String>,
-    /// zenoh multicast scouting (UDP 224.0.0.224:7446) to find peers without endpoints.
+    /// zenoh multicast scouting (UDP 224.0.0.224:7446) to find peers without endpoints; off by
+    /// default, as in rmw_zenoh.
     pub multicast_scouting: bool,
     /// A zenoh configuration file (JSON5) to start from; the keys above override it.
     pub zenoh_config: Option<String>,
@@ -84,7 +85,7 @@ impl Default for BridgeConfig {
             mode: Mode::Peer,
             connect: Vec::new(),
             listen: Vec::new(),
-            multicast_scouting: true,
+            multicast_scouting: false,
             zenoh_config: None,
             key_prefix: "mti".to_owned(),
             ros2: true,
