@@ -12,7 +12,7 @@ fi
 out="$(mktemp -d)/mti-shm.deb"
 trap 'rm -rf "$(dirname "$out")"' EXIT
 # --profile dev packs target/debug (cargo-deb warns that releases should use release).
-cargo deb --quiet -p mti-cli --no-build --profile dev --compress-type gz -o "$out" 2>/dev/null
+cargo deb --quiet -p mti-cli --no-build --profile dev --fast --compress-type gz -o "$out" 2>/dev/null
 contents=$(dpkg-deb -c "$out")
 fail=0
 for f in usr/bin/mti usr/bin/mti-driver usr/bin/mti-filter usr/bin/mti-bridge \
