@@ -33,10 +33,12 @@
 
 mod accounting;
 mod subscription;
+mod threaded;
 mod wait;
 
 pub use accounting::{SeqAccounting, SeqEvent};
 pub use subscription::{ImuSample, PublisherState, Received, Subscription, SubscriptionStats};
+pub use threaded::{Delivered, SubscriptionThread};
 pub use wait::{Waitable, wait_any};
 
 use iceoryx2::prelude::Node;
@@ -60,6 +62,12 @@ pub enum ClientError {
     /// A configuration value is out of range.
     #[error(transparent)]
     Config(#[from] mti_schemas::config::ConfigError),
+    /// The thread of a [`SubscriptionThread`] could not be started.
+    #[error("cannot start the subscription thread: {0}")]
+    Thread(#[source] std::io::Error),
+    /// The thread of a [`SubscriptionThread`] ended without reporting an error (it panicked).
+    #[error("the subscription thread ended unexpectedly")]
+    ThreadDied,
 }
 
 /// A connection to one device's topics: an iceoryx2 node in the configured instance.

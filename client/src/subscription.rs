@@ -164,6 +164,13 @@ pub struct SubscriptionStats {
 }
 
 /// A subscription to `mti/<device>/raw` or `mti/<device>/filtered`.
+///
+/// Like the iceoryx2 ports it holds, a subscription is not `Send`: it stays on the thread
+/// that created it. To consume on another thread, create it there, or use
+/// [`crate::SubscriptionThread`], which owns one on a thread of its own and hands copies of
+/// the samples over a channel. At most 16 received samples
+/// ([`mti_schemas::transport::MAX_BORROWED`]) may be held at once: drop (or copy out of) a
+/// [`Received`] before asking for the 17th, or the receive fails.
 pub struct Subscription<T: ImuSample> {
     subscriber: Subscriber<Ipc, T, ()>,
     listener: Listener<Ipc>,
@@ -379,6 +386,20 @@ impl<T: ImuSample> Subscription<T> {
                 .is_none_or(|age| age > self.stale_after))
     }
 
+    /// The file descriptor of the subscription's iceoryx2 listener, for `epoll`, `poll` or an
+    /// async runtime's reactor (tokio's `AsyncFd`). It turns readable when the publisher
+    /// notifies (after every sample, and when it comes up, shuts down or dies). On readable,
+    /// call [`Self::publisher_state`] first, which reads and clears the pending notifications
+    /// (level-triggered pollers would otherwise report it readable again), then
+    /// [`Self::drain`] until it is empty. The descriptor belongs to the subscription: do not
+    /// close it, and do not use it after the subscription is dropped.
+    pub fn listener_fd(&self) -> std::os::fd::RawFd {
+        use iceoryx2::prelude::FileDescriptorBased;
+        // SAFETY: the descriptor stays open for the listener's lifetime, which the borrow of
+        // `self` bounds; the caller is told not to close it.
+        unsafe { self.listener.file_descriptor().native_handle() }
+    }
+
     pub(crate) fn listener(&self) -> &Listener<Ipc> {
         &self.listener
     }
@@ -411,5 +432,11 @@ impl<T: ImuSample> Iterator for Drain<'_, T> {
 
     fn next(&mut self) -> Option<Self::Item> {
         self.sub.try_recv().transpose()
+    }
+}
+
+impl<T: ImuSample> std::os::fd::AsRawFd for Subscription<T> {
+    fn as_raw_fd(&self) -> std::os::fd::RawFd {
+        self.listener_fd()
     }
 }
