@@ -676,9 +676,9 @@ MtiStatus mti_subscribe_filtered(const struct MtiClient *client,
 MtiStatus mti_subscribe_device(const struct MtiClient *client, struct MtiDeviceSubscription **out);
 
 /*
- Receives one raw sample into `*out`. `timeout_us` < 0 waits forever, 0 does not wait,
- > 0 waits that many microseconds. Returns `MTI_OK` with a sample, `MTI_EMPTY` without.
- `info` may be NULL.
+ Receives one raw sample into `*out`. A negative `timeout_us` waits forever, 0 does not
+ wait, a positive one waits that many microseconds. Returns `MTI_OK` with a sample,
+ `MTI_EMPTY` without. `info` may be NULL.
 
  # Safety
  `sub` came from [`mti_subscribe_raw`]; `out` is valid for a write; `info` is NULL or

@@ -18,10 +18,13 @@ pub const MTI_RAW_IMU_SAMPLE_OFFSET_SESSION: usize = 8;
 const _: () = assert!(MTI_RAW_IMU_SAMPLE_OFFSET_SESSION == offset_of!(RawImuSample, session));
 /// Offset of `MtiRawImuSample::packet_counter`, bytes.
 pub const MTI_RAW_IMU_SAMPLE_OFFSET_PACKET_COUNTER: usize = 16;
-const _: () = assert!(MTI_RAW_IMU_SAMPLE_OFFSET_PACKET_COUNTER == offset_of!(RawImuSample, packet_counter));
+const _: () =
+    assert!(MTI_RAW_IMU_SAMPLE_OFFSET_PACKET_COUNTER == offset_of!(RawImuSample, packet_counter));
 /// Offset of `MtiRawImuSample::sample_time_fine`, bytes.
 pub const MTI_RAW_IMU_SAMPLE_OFFSET_SAMPLE_TIME_FINE: usize = 24;
-const _: () = assert!(MTI_RAW_IMU_SAMPLE_OFFSET_SAMPLE_TIME_FINE == offset_of!(RawImuSample, sample_time_fine));
+const _: () = assert!(
+    MTI_RAW_IMU_SAMPLE_OFFSET_SAMPLE_TIME_FINE == offset_of!(RawImuSample, sample_time_fine)
+);
 /// Offset of `MtiRawImuSample::stamp_ns`, bytes.
 pub const MTI_RAW_IMU_SAMPLE_OFFSET_STAMP_NS: usize = 32;
 const _: () = assert!(MTI_RAW_IMU_SAMPLE_OFFSET_STAMP_NS == offset_of!(RawImuSample, stamp_ns));
@@ -36,7 +39,8 @@ pub const MTI_RAW_IMU_SAMPLE_OFFSET_PRESENT: usize = 56;
 const _: () = assert!(MTI_RAW_IMU_SAMPLE_OFFSET_PRESENT == offset_of!(RawImuSample, present));
 /// Offset of `MtiRawImuSample::status_word`, bytes.
 pub const MTI_RAW_IMU_SAMPLE_OFFSET_STATUS_WORD: usize = 60;
-const _: () = assert!(MTI_RAW_IMU_SAMPLE_OFFSET_STATUS_WORD == offset_of!(RawImuSample, status_word));
+const _: () =
+    assert!(MTI_RAW_IMU_SAMPLE_OFFSET_STATUS_WORD == offset_of!(RawImuSample, status_word));
 /// Offset of `MtiRawImuSample::acc`, bytes.
 pub const MTI_RAW_IMU_SAMPLE_OFFSET_ACC: usize = 64;
 const _: () = assert!(MTI_RAW_IMU_SAMPLE_OFFSET_ACC == offset_of!(RawImuSample, acc));
@@ -51,7 +55,8 @@ pub const MTI_RAW_IMU_SAMPLE_OFFSET_QUAT: usize = 136;
 const _: () = assert!(MTI_RAW_IMU_SAMPLE_OFFSET_QUAT == offset_of!(RawImuSample, quat));
 /// Offset of `MtiRawImuSample::temperature`, bytes.
 pub const MTI_RAW_IMU_SAMPLE_OFFSET_TEMPERATURE: usize = 168;
-const _: () = assert!(MTI_RAW_IMU_SAMPLE_OFFSET_TEMPERATURE == offset_of!(RawImuSample, temperature));
+const _: () =
+    assert!(MTI_RAW_IMU_SAMPLE_OFFSET_TEMPERATURE == offset_of!(RawImuSample, temperature));
 /// Size of `MtiFilteredImuSample`, bytes.
 pub const MTI_FILTERED_IMU_SAMPLE_SIZE: usize = 240;
 const _: () = assert!(MTI_FILTERED_IMU_SAMPLE_SIZE == size_of::<FilteredImuSample>());
@@ -60,31 +65,41 @@ pub const MTI_FILTERED_IMU_SAMPLE_OFFSET_SEQ: usize = 0;
 const _: () = assert!(MTI_FILTERED_IMU_SAMPLE_OFFSET_SEQ == offset_of!(FilteredImuSample, seq));
 /// Offset of `MtiFilteredImuSample::session`, bytes.
 pub const MTI_FILTERED_IMU_SAMPLE_OFFSET_SESSION: usize = 8;
-const _: () = assert!(MTI_FILTERED_IMU_SAMPLE_OFFSET_SESSION == offset_of!(FilteredImuSample, session));
+const _: () =
+    assert!(MTI_FILTERED_IMU_SAMPLE_OFFSET_SESSION == offset_of!(FilteredImuSample, session));
 /// Offset of `MtiFilteredImuSample::stamp_ns`, bytes.
 pub const MTI_FILTERED_IMU_SAMPLE_OFFSET_STAMP_NS: usize = 16;
-const _: () = assert!(MTI_FILTERED_IMU_SAMPLE_OFFSET_STAMP_NS == offset_of!(FilteredImuSample, stamp_ns));
+const _: () =
+    assert!(MTI_FILTERED_IMU_SAMPLE_OFFSET_STAMP_NS == offset_of!(FilteredImuSample, stamp_ns));
 /// Offset of `MtiFilteredImuSample::recv_ns`, bytes.
 pub const MTI_FILTERED_IMU_SAMPLE_OFFSET_RECV_NS: usize = 24;
-const _: () = assert!(MTI_FILTERED_IMU_SAMPLE_OFFSET_RECV_NS == offset_of!(FilteredImuSample, recv_ns));
+const _: () =
+    assert!(MTI_FILTERED_IMU_SAMPLE_OFFSET_RECV_NS == offset_of!(FilteredImuSample, recv_ns));
 /// Offset of `MtiFilteredImuSample::raw_publish_ns`, bytes.
 pub const MTI_FILTERED_IMU_SAMPLE_OFFSET_RAW_PUBLISH_NS: usize = 32;
-const _: () = assert!(MTI_FILTERED_IMU_SAMPLE_OFFSET_RAW_PUBLISH_NS == offset_of!(FilteredImuSample, raw_publish_ns));
+const _: () = assert!(
+    MTI_FILTERED_IMU_SAMPLE_OFFSET_RAW_PUBLISH_NS == offset_of!(FilteredImuSample, raw_publish_ns)
+);
 /// Offset of `MtiFilteredImuSample::publish_ns`, bytes.
 pub const MTI_FILTERED_IMU_SAMPLE_OFFSET_PUBLISH_NS: usize = 40;
-const _: () = assert!(MTI_FILTERED_IMU_SAMPLE_OFFSET_PUBLISH_NS == offset_of!(FilteredImuSample, publish_ns));
+const _: () =
+    assert!(MTI_FILTERED_IMU_SAMPLE_OFFSET_PUBLISH_NS == offset_of!(FilteredImuSample, publish_ns));
 /// Offset of `MtiFilteredImuSample::algorithm`, bytes.
 pub const MTI_FILTERED_IMU_SAMPLE_OFFSET_ALGORITHM: usize = 48;
-const _: () = assert!(MTI_FILTERED_IMU_SAMPLE_OFFSET_ALGORITHM == offset_of!(FilteredImuSample, algorithm));
+const _: () =
+    assert!(MTI_FILTERED_IMU_SAMPLE_OFFSET_ALGORITHM == offset_of!(FilteredImuSample, algorithm));
 /// Offset of `MtiFilteredImuSample::flags`, bytes.
 pub const MTI_FILTERED_IMU_SAMPLE_OFFSET_FLAGS: usize = 52;
 const _: () = assert!(MTI_FILTERED_IMU_SAMPLE_OFFSET_FLAGS == offset_of!(FilteredImuSample, flags));
 /// Offset of `MtiFilteredImuSample::present`, bytes.
 pub const MTI_FILTERED_IMU_SAMPLE_OFFSET_PRESENT: usize = 56;
-const _: () = assert!(MTI_FILTERED_IMU_SAMPLE_OFFSET_PRESENT == offset_of!(FilteredImuSample, present));
+const _: () =
+    assert!(MTI_FILTERED_IMU_SAMPLE_OFFSET_PRESENT == offset_of!(FilteredImuSample, present));
 /// Offset of `MtiFilteredImuSample::status_word`, bytes.
 pub const MTI_FILTERED_IMU_SAMPLE_OFFSET_STATUS_WORD: usize = 60;
-const _: () = assert!(MTI_FILTERED_IMU_SAMPLE_OFFSET_STATUS_WORD == offset_of!(FilteredImuSample, status_word));
+const _: () = assert!(
+    MTI_FILTERED_IMU_SAMPLE_OFFSET_STATUS_WORD == offset_of!(FilteredImuSample, status_word)
+);
 /// Offset of `MtiFilteredImuSample::acc`, bytes.
 pub const MTI_FILTERED_IMU_SAMPLE_OFFSET_ACC: usize = 64;
 const _: () = assert!(MTI_FILTERED_IMU_SAMPLE_OFFSET_ACC == offset_of!(FilteredImuSample, acc));
@@ -96,7 +111,9 @@ pub const MTI_FILTERED_IMU_SAMPLE_OFFSET_MAG: usize = 112;
 const _: () = assert!(MTI_FILTERED_IMU_SAMPLE_OFFSET_MAG == offset_of!(FilteredImuSample, mag));
 /// Offset of `MtiFilteredImuSample::temperature`, bytes.
 pub const MTI_FILTERED_IMU_SAMPLE_OFFSET_TEMPERATURE: usize = 136;
-const _: () = assert!(MTI_FILTERED_IMU_SAMPLE_OFFSET_TEMPERATURE == offset_of!(FilteredImuSample, temperature));
+const _: () = assert!(
+    MTI_FILTERED_IMU_SAMPLE_OFFSET_TEMPERATURE == offset_of!(FilteredImuSample, temperature)
+);
 /// Offset of `MtiFilteredImuSample::alpha`, bytes.
 pub const MTI_FILTERED_IMU_SAMPLE_OFFSET_ALPHA: usize = 144;
 const _: () = assert!(MTI_FILTERED_IMU_SAMPLE_OFFSET_ALPHA == offset_of!(FilteredImuSample, alpha));
@@ -114,7 +131,10 @@ pub const RAW_FIELDS: &[(&str, usize)] = &[
     ("seq", MTI_RAW_IMU_SAMPLE_OFFSET_SEQ),
     ("session", MTI_RAW_IMU_SAMPLE_OFFSET_SESSION),
     ("packet_counter", MTI_RAW_IMU_SAMPLE_OFFSET_PACKET_COUNTER),
-    ("sample_time_fine", MTI_RAW_IMU_SAMPLE_OFFSET_SAMPLE_TIME_FINE),
+    (
+        "sample_time_fine",
+        MTI_RAW_IMU_SAMPLE_OFFSET_SAMPLE_TIME_FINE,
+    ),
     ("stamp_ns", MTI_RAW_IMU_SAMPLE_OFFSET_STAMP_NS),
     ("recv_ns", MTI_RAW_IMU_SAMPLE_OFFSET_RECV_NS),
     ("publish_ns", MTI_RAW_IMU_SAMPLE_OFFSET_PUBLISH_NS),
@@ -133,7 +153,10 @@ pub const FILTERED_FIELDS: &[(&str, usize)] = &[
     ("session", MTI_FILTERED_IMU_SAMPLE_OFFSET_SESSION),
     ("stamp_ns", MTI_FILTERED_IMU_SAMPLE_OFFSET_STAMP_NS),
     ("recv_ns", MTI_FILTERED_IMU_SAMPLE_OFFSET_RECV_NS),
-    ("raw_publish_ns", MTI_FILTERED_IMU_SAMPLE_OFFSET_RAW_PUBLISH_NS),
+    (
+        "raw_publish_ns",
+        MTI_FILTERED_IMU_SAMPLE_OFFSET_RAW_PUBLISH_NS,
+    ),
     ("publish_ns", MTI_FILTERED_IMU_SAMPLE_OFFSET_PUBLISH_NS),
     ("algorithm", MTI_FILTERED_IMU_SAMPLE_OFFSET_ALGORITHM),
     ("flags", MTI_FILTERED_IMU_SAMPLE_OFFSET_FLAGS),

@@ -189,7 +189,10 @@ pub unsafe extern "C" fn mti_client_open(
 ) -> MtiStatus {
     guard("mti_client_open", || {
         if device.is_null() || out.is_null() {
-            return fail(MTI_ERR_NULL, "mti_client_open: device and out must not be NULL");
+            return fail(
+                MTI_ERR_NULL,
+                "mti_client_open: device and out must not be NULL",
+            );
         }
         // SAFETY: checked non-NULL; the caller passes a NUL-terminated string.
         let device = match unsafe { opt_str(device, "device") } {
@@ -472,9 +475,9 @@ unsafe fn publisher_state<T: ImuSample>(
     })
 }
 
-/// Receives one raw sample into `*out`. `timeout_us` < 0 waits forever, 0 does not wait,
-/// > 0 waits that many microseconds. Returns `MTI_OK` with a sample, `MTI_EMPTY` without.
-/// `info` may be NULL.
+/// Receives one raw sample into `*out`. A negative `timeout_us` waits forever, 0 does not
+/// wait, a positive one waits that many microseconds. Returns `MTI_OK` with a sample,
+/// `MTI_EMPTY` without. `info` may be NULL.
 ///
 /// # Safety
 /// `sub` came from [`mti_subscribe_raw`]; `out` is valid for a write; `info` is NULL or

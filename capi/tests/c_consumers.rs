@@ -93,7 +93,10 @@ struct CSample {
     new_session: bool,
 }
 
-fn parse_c_output(text: &str) -> Result<(Vec<CSample>, BTreeMap<String, Vec<String>>)> {
+/// The other lines of a program's output, by their first word.
+type Lines = BTreeMap<String, Vec<String>>;
+
+fn parse_c_output(text: &str) -> Result<(Vec<CSample>, Lines)> {
     let mut samples = Vec::new();
     let mut other = BTreeMap::new();
     for line in text.lines() {
@@ -128,13 +131,7 @@ fn c_and_cpp_programs_receive_what_a_rust_client_receives() -> Result<()> {
     let c_exe = inst.dir().join("filtered_consumer");
     let cpp_exe = inst.dir().join("attitude");
     compile("CC", "cc", "c11", "examples/c/filtered_consumer.c", &c_exe)?;
-    compile(
-        "CXX",
-        "g++",
-        "c++17",
-        "examples/cpp/attitude.cpp",
-        &cpp_exe,
-    )?;
+    compile("CXX", "g++", "c++17", "examples/cpp/attitude.cpp", &cpp_exe)?;
 
     // the Rust reference client, subscribed before anything publishes
     let config = ClientConfig {
@@ -208,7 +205,12 @@ fn c_and_cpp_programs_receive_what_a_rust_client_receives() -> Result<()> {
         }
         for (i, s) in samples.iter().enumerate() {
             if i > 0 {
-                assert_eq!(s.seq, samples[i - 1].seq + 1, "{}: seq jumps", out.display());
+                assert_eq!(
+                    s.seq,
+                    samples[i - 1].seq + 1,
+                    "{}: seq jumps",
+                    out.display()
+                );
                 assert!(!s.new_session);
             }
             assert_eq!(s.missed_before, 0);

@@ -94,7 +94,10 @@ fn header_sizes_and_offsets_are_the_rust_types() {
         ("seq", offset_of!(RawImuSample, seq)),
         ("session", offset_of!(RawImuSample, session)),
         ("packet_counter", offset_of!(RawImuSample, packet_counter)),
-        ("sample_time_fine", offset_of!(RawImuSample, sample_time_fine)),
+        (
+            "sample_time_fine",
+            offset_of!(RawImuSample, sample_time_fine),
+        ),
         ("stamp_ns", offset_of!(RawImuSample, stamp_ns)),
         ("recv_ns", offset_of!(RawImuSample, recv_ns)),
         ("publish_ns", offset_of!(RawImuSample, publish_ns)),
@@ -108,14 +111,21 @@ fn header_sizes_and_offsets_are_the_rust_types() {
     ];
     for (field, off) in raw {
         assert_eq!(
-            get(&format!("MTI_RAW_IMU_SAMPLE_OFFSET_{}", field.to_uppercase())),
+            get(&format!(
+                "MTI_RAW_IMU_SAMPLE_OFFSET_{}",
+                field.to_uppercase()
+            )),
             off,
             "{field}"
         );
     }
     // every field of the C structs has its offset constant (a new field needs one)
     for (name, prefix, listed) in [
-        ("MtiRawImuSample", "MTI_RAW_IMU_SAMPLE", mti::layout::RAW_FIELDS),
+        (
+            "MtiRawImuSample",
+            "MTI_RAW_IMU_SAMPLE",
+            mti::layout::RAW_FIELDS,
+        ),
         (
             "MtiFilteredImuSample",
             "MTI_FILTERED_IMU_SAMPLE",
@@ -135,9 +145,18 @@ fn header_sizes_and_offsets_are_the_rust_types() {
     }
     let filtered = mti::layout::FILTERED_FIELDS;
     assert_eq!(
-        filtered.iter().find(|(f, _)| *f == "r_hat").map(|(_, o)| *o),
+        filtered
+            .iter()
+            .find(|(f, _)| *f == "r_hat")
+            .map(|(_, o)| *o),
         Some(offset_of!(FilteredImuSample, r_hat))
     );
-    assert_eq!(get("MTI_PRESENT_GYR"), mti_schemas::flags::present::GYR as usize);
-    assert_eq!(get("MTI_FILTER_GAP"), mti_schemas::flags::filter::GAP as usize);
+    assert_eq!(
+        get("MTI_PRESENT_GYR"),
+        mti_schemas::flags::present::GYR as usize
+    );
+    assert_eq!(
+        get("MTI_FILTER_GAP"),
+        mti_schemas::flags::filter::GAP as usize
+    );
 }

@@ -241,8 +241,12 @@ fn to_numpy<'py, T: ImuSample>(
     let size = std::mem::size_of::<T>();
     // SAFETY: T is a #[repr(C)] Copy struct without padding (checked by mti-schemas' layout
     // tests), so its bytes are initialised; the slice covers exactly the samples.
-    let bytes =
-        unsafe { std::slice::from_raw_parts(samples.as_ptr().cast::<u8>(), size * samples.len()) };
+    let bytes = unsafe {
+        std::slice::from_raw_parts(
+            samples.as_ptr().cast::<u8>(),
+            std::mem::size_of_val(samples),
+        )
+    };
     let numpy = py.import("numpy")?;
     let dtype = numpy.call_method1("dtype", (dtype_spec(py, fields, size)?,))?;
     let array = numpy.call_method1("frombuffer", (PyBytes::new(py, bytes), dtype))?;
@@ -264,13 +268,15 @@ fn recv_py<T: ImuSample>(
                 "timeout must be None or >= 0 s, got {t}"
             )));
         }
-        Some(t) if t == 0.0 => return sub.try_recv().map_err(err),
+        Some(0.0) => return sub.try_recv().map_err(err),
         Some(t) => Some(Instant::now() + Duration::try_from_secs_f64(t).unwrap_or(Duration::MAX)),
     };
     loop {
         let wait = match deadline {
             None => SIGNAL_CHECK,
-            Some(d) => d.saturating_duration_since(Instant::now()).min(SIGNAL_CHECK),
+            Some(d) => d
+                .saturating_duration_since(Instant::now())
+                .min(SIGNAL_CHECK),
         };
         if let Some(r) = sub.recv_timeout(wait).map_err(err)? {
             return Ok(Some(r));
@@ -304,20 +310,32 @@ macro_rules! subscription_class {
             /// The next sample: `timeout=None` waits forever, `0` returns at once, else waits
             /// up to `timeout` seconds; `None` when nothing arrived.
             #[pyo3(signature = (timeout = None))]
-            fn recv(&mut self, py: Python<'_>, timeout: Option<f64>) -> PyResult<Option<$pysample>> {
+            fn recv(
+                &mut self,
+                py: Python<'_>,
+                timeout: Option<f64>,
+            ) -> PyResult<Option<$pysample>> {
                 Ok(recv_py(py, &mut self.sub, timeout)?.map(|r| $pysample::from(&r)))
             }
 
             /// The next sample if one is queued, else `None`.
             fn try_recv(&mut self) -> PyResult<Option<$pysample>> {
-                Ok(self.sub.try_recv().map_err(err)?.map(|r| $pysample::from(&r)))
+                Ok(self
+                    .sub
+                    .try_recv()
+                    .map_err(err)?
+                    .map(|r| $pysample::from(&r)))
             }
 
             /// Every sample queued now, without waiting, as a numpy structured array (field
             /// names as in shared memory; `arr["gyr"]` is an `(n, 3)` array). Its accounting
             /// is in `stats()`.
             #[pyo3(signature = (max = None))]
-            fn drain<'py>(&mut self, py: Python<'py>, max: Option<usize>) -> PyResult<Bound<'py, PyAny>> {
+            fn drain<'py>(
+                &mut self,
+                py: Python<'py>,
+                max: Option<usize>,
+            ) -> PyResult<Bound<'py, PyAny>> {
                 let mut out: Vec<$sample> = Vec::new();
                 let limit = max.unwrap_or(usize::MAX);
                 while out.len() < limit {

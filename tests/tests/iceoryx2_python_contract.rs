@@ -3,8 +3,8 @@
 //! driver's `raw` topic and receives samples whose every field equals what a Rust client
 //! received, contiguous, with the loss accounting the contract describes.
 //!
-//! The interpreter is `$MTI_IOX2_PYTHON` (one where `.ci/run` installed `iceoryx2==0.10.0`);
-//! without it the test makes a venv under `target/` and installs the package there.
+//! The interpreter is `$MTI_IOX2_PYTHON`, or `python3` with `iceoryx2==0.10.0` from
+//! `tests/requirements.txt`, or else a venv under `target/` where the test installs it.
 
 use anyhow::{Context, Result, ensure};
 use mti_client::SubscriptionThread;
@@ -19,14 +19,30 @@ use std::time::{Duration, Instant};
 
 const COUNT: usize = 1000;
 
+/// An interpreter with the PyPI `iceoryx2` 0.10.0: `$MTI_IOX2_PYTHON`, else `python3` when
+/// it has it (`tests/requirements.txt`), else a venv under `target/` where it is installed.
 fn python() -> Result<PathBuf> {
     if let Some(p) = std::env::var_os("MTI_IOX2_PYTHON") {
         return Ok(PathBuf::from(p));
     }
+    let has_it = |py: &Path| {
+        Command::new(py)
+            .args([
+                "-c",
+                "import importlib.metadata as m; assert m.version('iceoryx2') == '0.10.0'",
+            ])
+            .stderr(Stdio::null())
+            .status()
+            .map(|s| s.success())
+            .unwrap_or(false)
+    };
+    if has_it(Path::new("python3")) {
+        return Ok(PathBuf::from("python3"));
+    }
     let venv = mti_tests::bin("").join("../iox2-py-venv");
     let py = venv.join("bin/python");
-    let ok = |c: &mut Command| c.status().map(|s| s.success()).unwrap_or(false);
-    if !ok(Command::new(&py).args(["-c", "import iceoryx2"])) {
+    if !has_it(&py) {
+        let ok = |c: &mut Command| c.status().map(|s| s.success()).unwrap_or(false);
         ensure!(
             ok(Command::new("python3").arg("-m").arg("venv").arg(&venv)),
             "python3 -m venv {} failed",

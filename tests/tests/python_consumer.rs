@@ -3,8 +3,8 @@
 //! equal what a Rust client received, and its loss accounting (none on a fast subscription,
 //! the gaps of a subscription left to overflow) is the accounting of the seqs it saw.
 //!
-//! The interpreter is `$MTI_PYTHON` (a venv where `.ci/run` installed `./python`); without
-//! it, the test makes its own venv under `target/` and installs `./python` there.
+//! The interpreter is `$MTI_PYTHON` when set (a venv where `./python` is installed);
+//! otherwise the test makes a fresh venv and runs `pip install ./python` in it.
 
 use anyhow::{Context, Result, ensure};
 use mti_client::SubscriptionThread;
@@ -34,21 +34,25 @@ fn run(cmd: &mut Command) -> Result<()> {
     Ok(())
 }
 
-/// An interpreter that imports `mti_shm`.
-fn python() -> Result<PathBuf> {
+/// An interpreter that imports `mti_shm`: `$MTI_PYTHON`, or a fresh venv in `dir` with
+/// `pip install ./python` (maturin builds the module with cargo, into the workspace's
+/// `target/`, which this test's cargo does not lock while tests run).
+fn python(dir: &Path) -> Result<PathBuf> {
     if let Some(p) = std::env::var_os("MTI_PYTHON") {
         return Ok(PathBuf::from(p));
     }
-    // a fresh venv of our own; its build of ./python uses a target folder of its own, since
-    // this test's cargo holds the workspace's
-    let target = mti_tests::bin("").join("..");
-    let venv = target.join("mti-py-venv");
+    let venv = dir.join("venv");
     let py = venv.join("bin/python");
     run(Command::new("python3").arg("-m").arg("venv").arg(&venv))?;
     run(Command::new(&py)
-        .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check"])
-        .arg(workspace().join("python"))
-        .env("CARGO_TARGET_DIR", target.join("python-build")))?;
+        .args([
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+        ])
+        .arg(workspace().join("python")))?;
     Ok(py)
 }
 
@@ -64,8 +68,8 @@ fn u64_of(v: &Value) -> u64 {
 
 #[test]
 fn a_python_consumer_gets_what_a_rust_client_gets_with_the_same_accounting() -> Result<()> {
-    let py = python()?;
     let inst = Instance::new("")?;
+    let py = python(inst.dir())?;
     let config = ClientConfig {
         buffer_size: 4096,
         ..ClientConfig::default()
@@ -112,7 +116,10 @@ fn a_python_consumer_gets_what_a_rust_client_gets_with_the_same_accounting() -> 
             s
         })
         .unwrap_or_default();
-    ensure!(status.success(), "consume.py exited with {status}: {stderr}");
+    ensure!(
+        status.success(),
+        "consume.py exited with {status}: {stderr}"
+    );
     let v: Value = serde_json::from_str(&std::fs::read_to_string(&out)?)?;
 
     let samples = v["samples"].as_array().context("samples")?;
@@ -195,7 +202,10 @@ fn a_python_consumer_gets_what_a_rust_client_gets_with_the_same_accounting() -> 
         .collect();
     ensure!(seqs.len() >= 2, "the lossy subscription got {seqs:?}");
     let gaps: u64 = seqs.windows(2).map(|w| w[1] - w[0] - 1).sum();
-    assert!(gaps > 0, "a queue of 8 left for 0.2 s at 500 Hz lost nothing");
+    assert!(
+        gaps > 0,
+        "a queue of 8 left for 0.2 s at 500 Hz lost nothing"
+    );
     assert_eq!(missed_before.iter().sum::<u64>(), gaps);
     assert_eq!(u64_of(&lossy["stats"]["missed"]), gaps);
     assert_eq!(u64_of(&lossy["stats"]["received"]), seqs.len() as u64);
