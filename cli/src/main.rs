@@ -34,6 +34,9 @@ enum Command {
     Record(cmd::record::RecordArgs),
     /// Allan deviation of a static recording: noise terms per axis, plot, filter config.
     Allan(cmd::allan::AllanArgs),
+    /// Check the serial port, permissions, ModemManager, kernel module and latency timer of a
+    /// real device, with the fix for each problem.
+    Doctor(cmd::doctor::DoctorArgs),
     /// Measure latency, throughput, CPU and per-stage costs, each beside a baseline.
     Bench(bench::BenchArgs),
     /// Run the serial pipeline for a long time with faults; report loss, restarts, latency, memory.
@@ -56,6 +59,7 @@ fn main() -> std::process::ExitCode {
         Command::Eval(a) => cmd::eval::run(&cli.common, a),
         Command::Record(a) => cmd::record::run(&cli.common, a),
         Command::Allan(a) => cmd::allan::run(&cli.common, a),
+        Command::Doctor(a) => cmd::doctor::run(&cli.common, a),
         Command::Bench(a) => bench::run(&cli.common, a),
         Command::Soak(a) => soak::run(&cli.common, a),
         Command::BenchRole(a) => bench::roles::run(&cli.common, a),

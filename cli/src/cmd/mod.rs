@@ -1,6 +1,7 @@
 //! The `mti` subcommands, one module each.
 
 pub mod allan;
+pub mod doctor;
 pub mod echo;
 pub mod eval;
 pub mod hz;
