@@ -1,6 +1,7 @@
 //! Sample sources: each produces `RawImuSample`s (without `seq`, `session` and `publish_ns`,
 //! which the publisher sets) at the pace of its device.
 
+pub mod burst;
 pub mod clock;
 pub mod replay;
 pub mod serial;

@@ -15,6 +15,7 @@
 //! visible to consumers as a PacketCounter jump between consecutive `seq`s, and in
 //! `lost_frames` (logged at each resume and when the source stops).
 
+use super::burst::BurstDetector;
 use super::clock::{ClockMapper, Unwrapper};
 use super::sim::sleep_until;
 use super::{Source, SourceSample};
@@ -150,6 +151,8 @@ pub struct SerialSource {
     closed: DecoderStats,
     lost_at_drop: Option<(Instant, u64)>,
     last_status: Instant,
+    /// Tells once when the samples arrive in converter bursts.
+    burst: BurstDetector,
 }
 
 fn add(a: DecoderStats, b: DecoderStats) -> DecoderStats {
@@ -179,6 +182,7 @@ impl SerialSource {
             closed: DecoderStats::default(),
             lost_at_drop: None,
             last_status: Instant::now(),
+            burst: BurstDetector::new(),
         };
         s.try_connect()?;
         Ok(s)
@@ -339,7 +343,29 @@ impl SerialSource {
         Ok(())
     }
 
+    /// Feeds the burst detector; warns once when the converter's latency timer shows.
+    fn note_bursts(&mut self, recv_ns: u64) {
+        let rate = self.info.as_ref().map_or(0, |i| i.packet_rate_hz);
+        if rate == 0 {
+            return;
+        }
+        if let Some(ms) = self.burst.observe(recv_ns, 1e9 / f64::from(rate)) {
+            let tty = std::path::Path::new(&self.settings.port)
+                .file_name()
+                .map_or_else(|| "ttyUSB0".into(), |n| n.to_string_lossy());
+            tracing::warn!(
+                period_ms = format!("{ms:.1}"),
+                port = %self.settings.port,
+                "samples arrive in bursts every {ms:.1} ms: the USB-serial converter's latency \
+                 timer (the stamps are corrected for it). Set it to 1 ms: `echo 1 | sudo tee \
+                 /sys/bus/usb-serial/devices/{tty}/latency_timer`, or install the udev rule \
+                 packaging/udev/60-mti-shm.rules"
+            );
+        }
+    }
+
     fn on_sample(&mut self, recv_ns: u64, wire_ns: u64) {
+        self.note_bursts(recv_ns);
         let m = &self.scratch;
         let mut raw = RawImuSample {
             recv_ns,
@@ -426,6 +452,9 @@ impl Source for SerialSource {
             m.insert("firmware".to_owned(), info.firmware.to_string());
             m.insert("baud".to_owned(), info.baud.to_string());
             m.insert("rate_hz".to_owned(), info.packet_rate_hz.to_string());
+        }
+        if let Some(ms) = self.burst.period_ms() {
+            m.insert("converter_burst_ms".to_owned(), format!("{ms:.1}"));
         }
         m
     }
