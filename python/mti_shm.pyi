@@ -64,6 +64,8 @@ class FilteredSample:
     temperature: float
     alpha: Hexad
     r_hat: Hexad
+    noise_std: Hexad
+    smoothing_tau_s: Hexad
     missed_before: int
     new_session: bool
     invalid_before: int

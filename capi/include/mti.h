@@ -108,7 +108,7 @@
 /*
  Size of `MtiFilteredImuSample`, bytes.
  */
-#define MTI_FILTERED_IMU_SAMPLE_SIZE 240
+#define MTI_FILTERED_IMU_SAMPLE_SIZE 336
 
 /*
  Offset of `MtiFilteredImuSample::seq`, bytes.
@@ -189,6 +189,16 @@
  Offset of `MtiFilteredImuSample::r_hat`, bytes.
  */
 #define MTI_FILTERED_IMU_SAMPLE_OFFSET_R_HAT 192
+
+/*
+ Offset of `MtiFilteredImuSample::noise_std`, bytes.
+ */
+#define MTI_FILTERED_IMU_SAMPLE_OFFSET_NOISE_STD 240
+
+/*
+ Offset of `MtiFilteredImuSample::smoothing_tau_s`, bytes.
+ */
+#define MTI_FILTERED_IMU_SAMPLE_OFFSET_SMOOTHING_TAU_S 288
 
 /*
  Alignment of both sample structs, bytes.
@@ -498,7 +508,8 @@ typedef struct MtiStats {
 /*
  One filtered sample, published by the filter service for every raw sample it processed.
  Units as in [`RawImuSample`]; `alpha` is dimensionless, `r_hat` is in (rad/s)² for the gyro
- axes and (m/s²)² for the accelerometer axes.
+ axes and (m/s²)² for the accelerometer axes, `noise_std` in rad/s and m/s², `smoothing_tau_s`
+ in seconds.
  */
 typedef struct MtiFilteredImuSample {
   /*
@@ -567,6 +578,18 @@ typedef struct MtiFilteredImuSample {
    Measurement-noise estimate R̂ per axis (gyr x, y, z, acc x, y, z).
    */
   double r_hat[6];
+  /*
+   The measurement noise the filter learned from the data, as a standard deviation per
+   axis (gyr x, y, z in rad/s, acc x, y, z in m/s²); 0 for `none`.
+   */
+  double noise_std[6];
+  /*
+   Effective smoothing time constant per axis, s: ΔT·(1 − K)/K with K the gain from
+   measurement to output of the last update, i.e. the time constant (and the lag behind
+   a ramp) of the first-order smoother y ← y + K(z − y) with that gain; 0 when the output
+   is the measurement.
+   */
+  double smoothing_tau_s[6];
 } MtiFilteredImuSample;
 
 /*
@@ -870,4 +893,6 @@ MTI_STATIC_ASSERT(offsetof(MtiFilteredImuSample, mag) == MTI_FILTERED_IMU_SAMPLE
 MTI_STATIC_ASSERT(offsetof(MtiFilteredImuSample, temperature) == MTI_FILTERED_IMU_SAMPLE_OFFSET_TEMPERATURE, "MtiFilteredImuSample.temperature");
 MTI_STATIC_ASSERT(offsetof(MtiFilteredImuSample, alpha) == MTI_FILTERED_IMU_SAMPLE_OFFSET_ALPHA, "MtiFilteredImuSample.alpha");
 MTI_STATIC_ASSERT(offsetof(MtiFilteredImuSample, r_hat) == MTI_FILTERED_IMU_SAMPLE_OFFSET_R_HAT, "MtiFilteredImuSample.r_hat");
+MTI_STATIC_ASSERT(offsetof(MtiFilteredImuSample, noise_std) == MTI_FILTERED_IMU_SAMPLE_OFFSET_NOISE_STD, "MtiFilteredImuSample.noise_std");
+MTI_STATIC_ASSERT(offsetof(MtiFilteredImuSample, smoothing_tau_s) == MTI_FILTERED_IMU_SAMPLE_OFFSET_SMOOTHING_TAU_S, "MtiFilteredImuSample.smoothing_tau_s");
 #endif /* MTI_H_LAYOUT_ASSERTS */

@@ -58,7 +58,7 @@ pub const MTI_RAW_IMU_SAMPLE_OFFSET_TEMPERATURE: usize = 168;
 const _: () =
     assert!(MTI_RAW_IMU_SAMPLE_OFFSET_TEMPERATURE == offset_of!(RawImuSample, temperature));
 /// Size of `MtiFilteredImuSample`, bytes.
-pub const MTI_FILTERED_IMU_SAMPLE_SIZE: usize = 240;
+pub const MTI_FILTERED_IMU_SAMPLE_SIZE: usize = 336;
 const _: () = assert!(MTI_FILTERED_IMU_SAMPLE_SIZE == size_of::<FilteredImuSample>());
 /// Offset of `MtiFilteredImuSample::seq`, bytes.
 pub const MTI_FILTERED_IMU_SAMPLE_OFFSET_SEQ: usize = 0;
@@ -120,6 +120,16 @@ const _: () = assert!(MTI_FILTERED_IMU_SAMPLE_OFFSET_ALPHA == offset_of!(Filtere
 /// Offset of `MtiFilteredImuSample::r_hat`, bytes.
 pub const MTI_FILTERED_IMU_SAMPLE_OFFSET_R_HAT: usize = 192;
 const _: () = assert!(MTI_FILTERED_IMU_SAMPLE_OFFSET_R_HAT == offset_of!(FilteredImuSample, r_hat));
+/// Offset of `MtiFilteredImuSample::noise_std`, bytes.
+pub const MTI_FILTERED_IMU_SAMPLE_OFFSET_NOISE_STD: usize = 240;
+const _: () =
+    assert!(MTI_FILTERED_IMU_SAMPLE_OFFSET_NOISE_STD == offset_of!(FilteredImuSample, noise_std));
+/// Offset of `MtiFilteredImuSample::smoothing_tau_s`, bytes.
+pub const MTI_FILTERED_IMU_SAMPLE_OFFSET_SMOOTHING_TAU_S: usize = 288;
+const _: () = assert!(
+    MTI_FILTERED_IMU_SAMPLE_OFFSET_SMOOTHING_TAU_S
+        == offset_of!(FilteredImuSample, smoothing_tau_s)
+);
 
 /// Alignment of both sample structs, bytes.
 pub const MTI_SAMPLE_ALIGN: usize = 8;
@@ -168,6 +178,11 @@ pub const FILTERED_FIELDS: &[(&str, usize)] = &[
     ("temperature", MTI_FILTERED_IMU_SAMPLE_OFFSET_TEMPERATURE),
     ("alpha", MTI_FILTERED_IMU_SAMPLE_OFFSET_ALPHA),
     ("r_hat", MTI_FILTERED_IMU_SAMPLE_OFFSET_R_HAT),
+    ("noise_std", MTI_FILTERED_IMU_SAMPLE_OFFSET_NOISE_STD),
+    (
+        "smoothing_tau_s",
+        MTI_FILTERED_IMU_SAMPLE_OFFSET_SMOOTHING_TAU_S,
+    ),
 ];
 
 // ---- the contract's constants ----
@@ -242,27 +257,27 @@ pub const MTI_ALGORITHM_MSHARKF: u32 = 4;
 const _: () = assert!(MTI_ALGORITHM_MSHARKF == mti_schemas::Algorithm::Msharkf.code());
 /// Event id the publisher notifies after each sample.
 pub const MTI_EVENT_SAMPLE: usize = 0;
-const _: () = assert!(MTI_EVENT_SAMPLE == mti_schemas::transport::EVENT_SAMPLE);
+const _: () = assert!(MTI_EVENT_SAMPLE == mti_transport::EVENT_SAMPLE);
 /// Event id iceoryx2 emits when a publisher's notifier is created.
 pub const MTI_EVENT_PUBLISHER_UP: usize = 1;
-const _: () = assert!(MTI_EVENT_PUBLISHER_UP == mti_schemas::transport::EVENT_PUBLISHER_UP);
+const _: () = assert!(MTI_EVENT_PUBLISHER_UP == mti_transport::EVENT_PUBLISHER_UP);
 /// Event id iceoryx2 emits when a publisher's notifier is dropped.
 pub const MTI_EVENT_PUBLISHER_DOWN: usize = 2;
-const _: () = assert!(MTI_EVENT_PUBLISHER_DOWN == mti_schemas::transport::EVENT_PUBLISHER_DOWN);
+const _: () = assert!(MTI_EVENT_PUBLISHER_DOWN == mti_transport::EVENT_PUBLISHER_DOWN);
 /// Event id iceoryx2 emits when a publisher's notifier is found dead.
 pub const MTI_EVENT_PUBLISHER_DEAD: usize = 3;
-const _: () = assert!(MTI_EVENT_PUBLISHER_DEAD == mti_schemas::transport::EVENT_PUBLISHER_DEAD);
+const _: () = assert!(MTI_EVENT_PUBLISHER_DEAD == mti_transport::EVENT_PUBLISHER_DEAD);
 /// Samples a subscriber may hold borrowed at once (inside the library; C copies out).
 pub const MTI_MAX_BORROWED: usize = 16;
-const _: () = assert!(MTI_MAX_BORROWED == mti_schemas::transport::MAX_BORROWED);
+const _: () = assert!(MTI_MAX_BORROWED == mti_transport::MAX_BORROWED);
 /// Largest `buffer_size` a subscription may ask for.
 pub const MTI_MAX_BUFFER_SIZE: usize = 4096;
-const _: () = assert!(MTI_MAX_BUFFER_SIZE == mti_schemas::transport::MAX_BUFFER_SIZE);
+const _: () = assert!(MTI_MAX_BUFFER_SIZE == mti_transport::MAX_BUFFER_SIZE);
 
 /// iceoryx2 type name of the raw sample.
 pub const MTI_RAW_IMU_SAMPLE_TYPE_NAME: &str = "mti.RawImuSample.v1";
 /// iceoryx2 type name of the filtered sample.
-pub const MTI_FILTERED_IMU_SAMPLE_TYPE_NAME: &str = "mti.FilteredImuSample.v1";
+pub const MTI_FILTERED_IMU_SAMPLE_TYPE_NAME: &str = "mti.FilteredImuSample.v2";
 
 #[cfg(test)]
 mod tests {

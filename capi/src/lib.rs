@@ -15,8 +15,8 @@ pub mod layout;
 
 use mti_client::{Client, ClientError, ImuSample, PublisherState, Received, Subscription};
 use mti_schemas::config::{ClientConfig, TransportConfig};
-use mti_schemas::transport::DeviceInfoSubscriber;
 use mti_schemas::{FilteredImuSample, RawImuSample};
+use mti_transport::DeviceInfoSubscriber;
 use std::cell::RefCell;
 use std::ffi::{CStr, CString, c_char, c_int};
 use std::time::Duration;

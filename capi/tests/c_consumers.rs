@@ -81,7 +81,9 @@ fn expected_tokens(s: &FilteredImuSample) -> Vec<String> {
         .chain(&s.mag)
         .chain(std::iter::once(&s.temperature))
         .chain(&s.alpha)
-        .chain(&s.r_hat);
+        .chain(&s.r_hat)
+        .chain(&s.noise_std)
+        .chain(&s.smoothing_tau_s);
     t.extend(floats.map(|v| format!("{:016x}", v.to_bits())));
     t
 }
@@ -103,7 +105,7 @@ fn parse_c_output(text: &str) -> Result<(Vec<CSample>, Lines)> {
         let tok: Vec<&str> = line.split_whitespace().collect();
         match tok.first() {
             Some(&"sample") => {
-                ensure!(tok.len() == 13 + 22, "short sample line: {line}");
+                ensure!(tok.len() == 13 + 34, "short sample line: {line}");
                 let mut fields: Vec<String> = tok[1..11].iter().map(|s| s.to_string()).collect();
                 fields.extend(tok[13..].iter().map(|s| s.to_string()));
                 samples.push(CSample {

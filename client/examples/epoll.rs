@@ -6,7 +6,7 @@
 //! wrap the descriptor in `tokio::io::unix::AsyncFd` and do the same on readiness.
 
 use mti_client::Client;
-use mti_schemas::config::{ConfigFile, TransportConfig};
+use mti_config::{ConfigFile, TransportConfig};
 
 fn main() -> anyhow::Result<()> {
     let path = std::env::args().nth(1).map(std::path::PathBuf::from);

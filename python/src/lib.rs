@@ -7,8 +7,8 @@
 
 use mti_client::{Client as RustClient, ClientError, ImuSample, Received, Subscription};
 use mti_schemas::config::{ClientConfig, TransportConfig};
-use mti_schemas::transport::DeviceInfoSubscriber;
 use mti_schemas::{FilteredImuSample, RawImuSample};
+use mti_transport::DeviceInfoSubscriber;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyList};
@@ -114,6 +114,8 @@ struct FilteredSample {
     temperature: f64,
     alpha: (f64, f64, f64, f64, f64, f64),
     r_hat: (f64, f64, f64, f64, f64, f64),
+    noise_std: (f64, f64, f64, f64, f64, f64),
+    smoothing_tau_s: (f64, f64, f64, f64, f64, f64),
     missed_before: u64,
     new_session: bool,
     invalid_before: u64,
@@ -172,6 +174,8 @@ impl From<&Received<FilteredImuSample>> for FilteredSample {
             temperature: s.temperature,
             alpha: t6(s.alpha),
             r_hat: t6(s.r_hat),
+            noise_std: t6(s.noise_std),
+            smoothing_tau_s: t6(s.smoothing_tau_s),
             missed_before: r.missed_before,
             new_session: r.new_session,
             invalid_before: r.invalid_before,
@@ -229,7 +233,7 @@ const FILTERED_FIELDS: &[(&str, &str, usize)] = fields!(FilteredImuSample;
     seq: "<u8", session: "<u8", stamp_ns: "<u8", recv_ns: "<u8", raw_publish_ns: "<u8",
     publish_ns: "<u8", algorithm: "<u4", flags: "<u4", present: "<u4", status_word: "<u4",
     acc: "(3,)<f8", gyr: "(3,)<f8", mag: "(3,)<f8", temperature: "<f8",
-    alpha: "(6,)<f8", r_hat: "(6,)<f8");
+    alpha: "(6,)<f8", r_hat: "(6,)<f8", noise_std: "(6,)<f8", smoothing_tau_s: "(6,)<f8");
 
 /// The samples as a numpy structured array (a copy; one record per sample, the
 /// shared-memory layout).
@@ -504,6 +508,6 @@ fn mti_shm(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Stats>()?;
     m.add("MtiError", m.py().get_type::<MtiError>())?;
     m.add("RAW_TYPE_NAME", "mti.RawImuSample.v1")?;
-    m.add("FILTERED_TYPE_NAME", "mti.FilteredImuSample.v1")?;
+    m.add("FILTERED_TYPE_NAME", "mti.FilteredImuSample.v2")?;
     Ok(())
 }

@@ -33,6 +33,7 @@ def main() -> None:
             "publish_ns": s.publish_ns, "algorithm": s.algorithm, "flags": s.flags,
             "acc": list(s.acc), "gyr": list(s.gyr), "mag": list(s.mag),
             "temperature": s.temperature, "alpha": list(s.alpha), "r_hat": list(s.r_hat),
+            "noise_std": list(s.noise_std), "smoothing_tau_s": list(s.smoothing_tau_s),
             "missed_before": s.missed_before, "new_session": s.new_session,
         })
 
@@ -52,7 +53,7 @@ def main() -> None:
     # drain(): whatever queued on the first subscription meanwhile, as one numpy array
     arr = sub.drain()
     assert isinstance(arr, np.ndarray) and arr.dtype == mti_shm.FilteredSubscription.dtype()
-    assert arr.dtype.itemsize == 240 and arr["gyr"].shape == (len(arr), 3)
+    assert arr.dtype.itemsize == 336 and arr["gyr"].shape == (len(arr), 3)
 
     st, ls = sub.stats(), lossy.stats()
     json.dump({

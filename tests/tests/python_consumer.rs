@@ -164,6 +164,8 @@ fn a_python_consumer_gets_what_a_rust_client_gets_with_the_same_accounting() -> 
         assert_eq!(s["temperature"].as_f64(), Some(r.temperature));
         assert_eq!(f64s(&s["alpha"]), r.alpha, "seq {seq}");
         assert_eq!(f64s(&s["r_hat"]), r.r_hat, "seq {seq}");
+        assert_eq!(f64s(&s["noise_std"]), r.noise_std, "seq {seq}");
+        assert_eq!(f64s(&s["smoothing_tau_s"]), r.smoothing_tau_s, "seq {seq}");
     }
     // drain() continues the stream and its numpy values are the Rust client's
     let drained_gyr = v["drained"]["gyr"].as_array().context("gyr")?;

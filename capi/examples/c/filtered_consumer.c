@@ -38,6 +38,8 @@ static void print_sample(const MtiFilteredImuSample *s, const MtiRecvInfo *info)
   print_triad(&s->temperature, 1);
   print_triad(s->alpha, 6);
   print_triad(s->r_hat, 6);
+  print_triad(s->noise_std, 6);
+  print_triad(s->smoothing_tau_s, 6);
   printf("\n");
 }
 
