@@ -15,9 +15,18 @@ use std::time::{Duration, Instant};
 
 const COUNT: usize = 1000;
 
-/// `target/<profile>`, where cargo puts `libmti.a` beside the binaries.
-fn target_dir() -> PathBuf {
-    mti_tests::bin("")
+/// The static library this test's build made: `cargo test` writes it into
+/// `target/<profile>/deps/` (a `cargo build` also copies it up into `target/<profile>/`,
+/// which a later `cargo test` leaves stale), so the newer of the two.
+fn static_lib() -> Result<PathBuf> {
+    let dir = mti_tests::bin("");
+    let modified = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+    [dir.join("deps/libmti.a"), dir.join("libmti.a")]
+        .into_iter()
+        .filter_map(|p| modified(&p).map(|t| (t, p)))
+        .max()
+        .map(|(_, p)| p)
+        .with_context(|| format!("no libmti.a in {} or its deps/", dir.display()))
 }
 
 fn capi_dir() -> &'static Path {
@@ -28,8 +37,7 @@ fn capi_dir() -> &'static Path {
 /// against `include/` and `libmti.a`.
 fn compile(compiler_env: &str, default: &str, std: &str, source: &str, out: &Path) -> Result<()> {
     let compiler = std::env::var(compiler_env).unwrap_or_else(|_| default.to_owned());
-    let lib = target_dir().join("libmti.a");
-    ensure!(lib.exists(), "{} is missing", lib.display());
+    let lib = static_lib()?;
     let output = Command::new(&compiler)
         .arg(format!("-std={std}"))
         .args(["-Wall", "-Wextra", "-Werror", "-I"])
