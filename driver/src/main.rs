@@ -59,6 +59,11 @@ struct Cli {
     /// Record what is published (raw, imu, and the simulator's truth) to this MCAP file.
     #[arg(long)]
     record: Option<PathBuf>,
+    /// Serial source: use the device with this id (8 hex digits, as `list-ports` and the
+    /// device information show it) among the candidate ports (`--port auto`: every Xsens USB
+    /// port; or `--port A,B,…`).
+    #[arg(long, value_parser = parse_device_id)]
+    device_id: Option<u32>,
     #[command(subcommand)]
     command: Option<Command>,
 }
@@ -164,6 +169,9 @@ struct EmulateArgs {
     /// SampleTimeFine at power-up, ticks (default: from the seed).
     #[arg(long)]
     stf_start: Option<u32>,
+    /// The device id to report, 8 hex digits.
+    #[arg(long, default_value = "01600A3F", value_parser = parse_device_id)]
+    device_id: u32,
 }
 
 fn main() -> std::process::ExitCode {
@@ -291,6 +299,7 @@ fn emulate(cli: &Cli, a: &EmulateArgs) -> Result<()> {
             ignore_goto_config: a.ignore_goto_config,
             counter_start: a.counter_start,
             stf_start: a.stf_start,
+            device_id: a.device_id,
         },
         &stop,
     )?;
@@ -364,6 +373,7 @@ fn run(cli: Cli) -> Result<()> {
                 request: SetupRequest {
                     baud: driver.baud,
                     outputs,
+                    device_id: cli.device_id.map(mti_driver::xbus::DeviceId),
                 },
             };
             let source = SerialSource::connect(settings)
@@ -583,4 +593,16 @@ fn simulate(cli: &Cli, output: &std::path::Path, duration: f64) -> Result<()> {
     let counts = rec.finish().context("finishing the recording")?;
     tracing::info!(raw = counts.raw, seed, output = %output.display(), "simulated recording written");
     Ok(())
+}
+
+/// A device id as 8 hex digits (an optional `0x` allowed).
+fn parse_device_id(s: &str) -> Result<u32, String> {
+    let digits = s.trim_start_matches("0x").trim_start_matches("0X");
+    if digits.is_empty() || digits.len() > 8 {
+        return Err(format!(
+            "`{s}` is not a device id: give up to 8 hex digits, as 01600A3F"
+        ));
+    }
+    u32::from_str_radix(digits, 16)
+        .map_err(|_| format!("`{s}` is not a device id: give up to 8 hex digits, as 01600A3F"))
 }

@@ -30,6 +30,9 @@ pub struct SetupRequest {
     pub baud: Option<u32>,
     /// The output configuration to apply.
     pub outputs: Vec<OutputSetting>,
+    /// Only a device with this id: another is left in its configuration state, unchanged
+    /// ([`DeviceError::OtherDevice`]).
+    pub device_id: Option<DeviceId>,
 }
 
 /// What the device said about itself and what it applied.
@@ -296,6 +299,15 @@ impl Connection {
                 Message::DeviceId(id) => id,
                 _ => DeviceId(0),
             };
+        if let Some(want) = req.device_id
+            && want != device_id
+        {
+            return Err(DeviceError::OtherDevice {
+                port: self.path().to_owned(),
+                found: device_id.to_string(),
+                want: want.to_string(),
+            });
+        }
         let product_code = match self.request(&Message::ReqProductCode, 2, |m| {
             matches!(m, Message::ProductCode(_))
         })? {

@@ -38,6 +38,27 @@ pub enum DeviceError {
          (`mti-driver list-ports` lists them)"
     )]
     NoXsensPort,
+    /// The device on a port is not the one asked for with `--device-id`.
+    #[error("{port}: device {found}, not {want}")]
+    OtherDevice {
+        /// The port.
+        port: String,
+        /// The id it reported.
+        found: String,
+        /// The id asked for.
+        want: String,
+    },
+    /// No candidate port has the device asked for with `--device-id`.
+    #[error(
+        "no device {want} on {tried}: check the id (`mti-driver list-ports`, or the device_id \
+         of a running driver's device information) and that no other driver holds its port"
+    )]
+    DeviceIdNotFound {
+        /// The id asked for.
+        want: String,
+        /// The ports tried, with what each said.
+        tried: String,
+    },
     /// Listing the serial ports failed.
     #[error("listing serial ports: {0}")]
     List(serialport::Error),
@@ -102,6 +123,7 @@ impl DeviceError {
             DeviceError::Serial { .. }
                 | DeviceError::Io { .. }
                 | DeviceError::NoXsensPort
+                | DeviceError::DeviceIdNotFound { .. }
                 | DeviceError::NoAnswer { .. }
                 | DeviceError::Timeout { .. }
                 | DeviceError::NoConfigState { .. }

@@ -92,6 +92,28 @@ pub fn resolve(spec: &str) -> Result<String, DeviceError> {
     Ok(first.path)
 }
 
+/// The ports a spec names: `auto` every Xsens USB port, `A,B,…` each path given, else the
+/// one path.
+pub fn candidates(spec: &str) -> Result<Vec<String>, DeviceError> {
+    if spec == "auto" {
+        let all: Vec<String> = list()?
+            .into_iter()
+            .filter(PortEntry::is_xsens)
+            .map(|p| p.path)
+            .collect();
+        if all.is_empty() {
+            return Err(DeviceError::NoXsensPort);
+        }
+        return Ok(all);
+    }
+    Ok(spec
+        .split(',')
+        .map(str::trim)
+        .filter(|p| !p.is_empty())
+        .map(str::to_owned)
+        .collect())
+}
+
 /// Opens `path` at `baud` (8N1, no flow control) with [`READ_TIMEOUT`], input discarded.
 pub fn open(path: &str, baud: u32) -> Result<Box<dyn SerialPort>, DeviceError> {
     let err = |source| DeviceError::Serial {

@@ -124,6 +124,8 @@ pub struct EmulatorConfig {
     pub counter_start: u16,
     /// SampleTimeFine at power-up, ticks; `None`: from the seed.
     pub stf_start: Option<u32>,
+    /// The device id it reports.
+    pub device_id: u32,
 }
 
 /// What can stop the emulator.
@@ -768,6 +770,7 @@ pub fn run(cfg: EmulatorConfig, stop: &AtomicBool) -> Result<EmulatorStats, Emul
         None => None,
     };
     let mut dev = Mti10::new(cfg.rate_hz, cfg.baud, now);
+    dev.device_id = crate::xbus::DeviceId(cfg.device_id);
     dev.ignore_goto_config = cfg.ignore_goto_config;
     let sim = Simulator::new(&SimConfig {
         rate_hz: f64::from(dev.packet_rate().unwrap_or(100)),

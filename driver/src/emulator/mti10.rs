@@ -71,6 +71,8 @@ pub struct Mti10 {
     pub pending_baud: Option<u32>,
     /// GoToConfig messages still to ignore while measuring (fault injection).
     pub ignore_goto_config: u32,
+    /// The device id it reports ([`DEVICE_ID`] unless set).
+    pub device_id: DeviceId,
 }
 
 /// The largest divisor of 2000 Hz not above `rate` (at least 1 Hz).
@@ -135,6 +137,7 @@ impl Mti10 {
             baud,
             pending_baud: None,
             ignore_goto_config: 0,
+            device_id: DEVICE_ID,
         }
     }
 
@@ -209,7 +212,7 @@ impl Mti10 {
     pub fn configuration(&self) -> Configuration {
         let rate = u32::from(self.packet_rate().unwrap_or(100).max(1));
         Configuration {
-            master_device_id: DEVICE_ID,
+            master_device_id: self.device_id,
             sampling_period: (115_200 / rate).min(u32::from(u16::MAX)) as u16,
             output_skip_factor: 0,
             sync_in_mode: 0,
@@ -219,7 +222,7 @@ impl Mti10 {
             time: *b"00000000",
             reserved: [0; 64],
             devices: vec![ConfiguredDevice {
-                device_id: DEVICE_ID,
+                device_id: self.device_id,
                 data_length: output::payload_len(&self.outputs).min(usize::from(u16::MAX)) as u16,
                 output_mode: 0,
                 output_settings: 0,
@@ -261,7 +264,7 @@ impl Mti10 {
                 };
                 vec![Action::Send(Message::ResetAck), Action::Reboot]
             }
-            (_, Some(Message::ReqDid)) => send(Message::DeviceId(DEVICE_ID)),
+            (_, Some(Message::ReqDid)) => send(Message::DeviceId(self.device_id)),
             (_, Some(Message::ReqProductCode)) => send(Message::ProductCode(PRODUCT_CODE.into())),
             (_, Some(Message::ReqFwRev)) => send(Message::FirmwareRev(FIRMWARE)),
             (_, Some(Message::ReqBaudrate)) => send(Message::BaudrateAck(Some(

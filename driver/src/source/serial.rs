@@ -210,13 +210,19 @@ impl SerialSource {
     }
 
     fn try_connect(&mut self) -> Result<(), DeviceError> {
-        let path = port::resolve(&self.settings.port)?;
         let baud = self
             .last_baud
             .or(self.settings.request.baud)
             .unwrap_or(port::PROBE_BAUDS[0]);
-        let mut conn = Connection::open(&path, baud)?;
-        let info = conn.setup(&self.settings.request)?;
+        let (path, conn, info) = match self.settings.request.device_id {
+            None => {
+                let path = port::resolve(&self.settings.port)?;
+                let mut conn = Connection::open(&path, baud)?;
+                let info = conn.setup(&self.settings.request)?;
+                (path, conn, info)
+            }
+            Some(want) => self.find_device(want, baud)?,
+        };
         tracing::info!(
             port = %path,
             baud = info.baud,
@@ -227,6 +233,31 @@ impl SerialSource {
         self.info = Some(info);
         self.conn = Some(conn);
         Ok(())
+    }
+
+    /// Tries each candidate port for the device `want` (a port held by another process fails
+    /// to open and is skipped; another device is left unconfigured).
+    fn find_device(
+        &self,
+        want: crate::xbus::DeviceId,
+        baud: u32,
+    ) -> Result<(String, Connection, DeviceInfo), DeviceError> {
+        let mut tried = Vec::new();
+        for path in port::candidates(&self.settings.port)? {
+            let found = Connection::open(&path, baud)
+                .and_then(|mut c| c.setup(&self.settings.request).map(|info| (c, info)));
+            match found {
+                Ok((conn, info)) => return Ok((path, conn, info)),
+                Err(e) => {
+                    tracing::debug!(port = %path, error = %e, "not the device asked for");
+                    tried.push(format!("{path} ({e})"));
+                }
+            }
+        }
+        Err(DeviceError::DeviceIdNotFound {
+            want: want.to_string(),
+            tried: tried.join(", "),
+        })
     }
 
     fn drop_connection(&mut self, why: &DeviceError) {
@@ -350,12 +381,16 @@ impl SerialSource {
             return;
         }
         if let Some(ms) = self.burst.observe(recv_ns, 1e9 / f64::from(rate)) {
-            let tty = std::path::Path::new(&self.settings.port)
+            let port = self
+                .conn
+                .as_ref()
+                .map_or_else(|| self.settings.port.clone(), |c| c.path().to_owned());
+            let tty = std::path::Path::new(&port)
                 .file_name()
                 .map_or_else(|| "ttyUSB0".into(), |n| n.to_string_lossy());
             tracing::warn!(
                 period_ms = format!("{ms:.1}"),
-                port = %self.settings.port,
+                port = %port,
                 "samples arrive in bursts every {ms:.1} ms: the USB-serial converter's latency \
                  timer (the stamps are corrected for it). Set it to 1 ms: `echo 1 | sudo tee \
                  /sys/bus/usb-serial/devices/{tty}/latency_timer`, or install the udev rule \
@@ -445,7 +480,12 @@ impl SerialSource {
 impl Source for SerialSource {
     fn metadata(&self) -> std::collections::BTreeMap<String, String> {
         let mut m = std::collections::BTreeMap::new();
-        m.insert("port".to_owned(), self.settings.port.clone());
+        // the port in use (`--port auto` or a list names candidates)
+        let port = self
+            .conn
+            .as_ref()
+            .map_or_else(|| self.settings.port.clone(), |c| c.path().to_owned());
+        m.insert("port".to_owned(), port);
         if let Some(info) = &self.info {
             m.insert("device_id".to_owned(), info.device_id.to_string());
             m.insert("product_code".to_owned(), info.product_code.clone());
