@@ -17,7 +17,7 @@ import mti_shm
 
 def main() -> None:
     prefix, root, count, out = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4]
-    client = mti_shm.Client("imu0", prefix=prefix, root_path=root)
+    client = mti_shm.Client("imu0", prefix=prefix, root_path=root, buffer_size=4096)
     small = mti_shm.Client("imu0", prefix=prefix, root_path=root, buffer_size=8)
     sub = client.subscribe_filtered()
     lossy = small.subscribe_filtered()

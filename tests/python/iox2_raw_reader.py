@@ -67,7 +67,7 @@ def main() -> None:
             if time.monotonic() > deadline:
                 sys.exit(f"cannot open {name.to_string()}: {e!r}")
             time.sleep(0.05)
-    subscriber = service.subscriber_builder().buffer_size(256).create()
+    subscriber = service.subscriber_builder().buffer_size(4096).create()
     listener = events.listener_builder().create()
 
     session, last_seq = None, None

@@ -216,5 +216,30 @@ fn a_python_consumer_gets_what_a_rust_client_gets_with_the_same_accounting() -> 
         seqs.len() as u64 + gaps,
         "received + missed spans the seqs"
     );
+
+    // the example prints live roll and pitch: level at rest
+    let out = Command::new(&py)
+        .arg(workspace().join("python/examples/roll_pitch.py"))
+        .args(["--prefix", &inst.transport.prefix])
+        .args(["--root-path", &inst.transport.root_path])
+        .args(["--count", "300"])
+        .output()?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    ensure!(
+        out.status.success(),
+        "roll_pitch.py: {text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let last = text.lines().last().unwrap_or_default();
+    let words: Vec<&str> = last.split_whitespace().collect();
+    ensure!(words.len() == 9 && words[0] == "final", "{text}");
+    let (roll, pitch): (f64, f64) = (words[2].parse()?, words[4].parse()?);
+    assert!(roll.abs() < 3.0 && pitch.abs() < 3.0, "{text}");
+    assert_eq!(words[6], "300", "{text}");
+    assert_eq!(words[8], "0", "missed: {text}");
+    assert!(
+        text.lines().filter(|l| l.starts_with("seq ")).count() >= 5,
+        "{text}"
+    );
     Ok(())
 }

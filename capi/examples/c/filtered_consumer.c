@@ -58,7 +58,8 @@ int main(int argc, char **argv) {
   }
   const int use_epoll = strcmp(argv[1], "epoll") == 0;
   const long count = strtol(argv[4], NULL, 10);
-  MtiClientOptions opts = {argv[2], argv[3], 0, 0};
+  /* a queue of 4096 samples: a loaded machine may stall this process for seconds */
+  MtiClientOptions opts = {argv[2], argv[3], 4096, 0};
   MtiClient *client = NULL;
   if (check(mti_client_open("imu0", &opts, &client), "mti_client_open")) return 1;
   MtiFilteredSubscription *sub = NULL;

@@ -50,6 +50,7 @@ int main(int argc, char **argv) {
     mti::Options opts;
     opts.prefix = argv[1];
     opts.root_path = argv[2];
+    opts.buffer_size = 4096;
     const long count = std::strtol(argv[3], nullptr, 10);
     mti::Client client("imu0", opts);
     auto sub = client.subscribe_filtered();
