@@ -157,3 +157,38 @@ fn a_pypi_iceoryx2_script_reads_raw_samples_by_the_documented_contract() -> Resu
     assert_eq!(rust.stats().missed, 0);
     Ok(())
 }
+
+#[test]
+fn a_consumer_that_creates_the_service_with_defaults_stops_the_driver() -> Result<()> {
+    use std::io::BufRead;
+    let py = python()?;
+    let inst = Instance::new("")?;
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/iox2_create_with_defaults.py");
+    let mut creator = Command::new(&py)
+        .arg(&script)
+        .args([&inst.transport.prefix, &inst.transport.root_path])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()?;
+    let mut line = String::new();
+    std::io::BufReader::new(creator.stdout.take().context("stdout")?).read_line(&mut line)?;
+    ensure!(line.trim() == "created", "the script said {line:?}");
+    let out = Command::new(mti_tests::bin("mti-driver"))
+        .arg("--config")
+        .arg(&inst.config_path)
+        .args(["--rate", "100", "--count", "10"])
+        .output()?;
+    drop(creator.stdin.take()); // the script ends
+    let _ = creator.wait();
+    assert!(
+        !out.status.success(),
+        "the driver published into a service made with other settings"
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("open publish-subscribe service `mti/imu0/raw`"),
+        "{err}"
+    );
+    Ok(())
+}
