@@ -47,6 +47,13 @@ pub enum Problem {
         /// Its pid.
         pid: u32,
     },
+    /// The device on a port does not answer (`mti doctor --probe`).
+    NoAnswer {
+        /// The port.
+        port: String,
+        /// What the attempt ended with.
+        error: String,
+    },
     /// The FTDI converter's latency timer is above 1 ms: samples arrive in bursts.
     LatencyTimer {
         /// The port, `ttyUSB0`.

@@ -283,6 +283,27 @@ impl Connection {
         })
     }
 
+    /// Asks the device what it is (for `mti doctor`): its device id and product code. Leaves
+    /// it in its config state, its outputs unchanged.
+    pub fn identify(&mut self) -> Result<(DeviceId, String), DeviceError> {
+        self.await_reply("WakeUp", Duration::from_millis(50), |m| {
+            matches!(m, Message::WakeUp)
+        })?;
+        self.enter_config(None)?;
+        let device_id =
+            match self.request(&Message::ReqDid, 2, |m| matches!(m, Message::DeviceId(_)))? {
+                Message::DeviceId(id) => id,
+                _ => DeviceId(0),
+            };
+        let product_code = match self.request(&Message::ReqProductCode, 2, |m| {
+            matches!(m, Message::ProductCode(_))
+        })? {
+            Message::ProductCode(p) => p,
+            _ => String::new(),
+        };
+        Ok((device_id, product_code))
+    }
+
     /// The whole handshake, ending in the measurement state; logs what the device is and
     /// what it applied.
     pub fn setup(&mut self, req: &SetupRequest) -> Result<DeviceInfo, DeviceError> {
