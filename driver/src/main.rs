@@ -11,6 +11,7 @@ use mti_driver::source::Source;
 use mti_driver::source::replay::{ReplaySource, Speed};
 use mti_driver::source::serial::{SerialSettings, SerialSource};
 use mti_driver::source::sim::SimSource;
+use mti_driver::stats::StatsReporter;
 use mti_recording::{ImuCovariance, ImuTruth, Recorder};
 use mti_schemas::RawImuSample;
 use mti_schemas::device_info::DeviceInfo;
@@ -347,6 +348,24 @@ fn run(cli: Cli) -> Result<()> {
         return Ok(());
     }
     let stop = install_stop()?;
+    // the topic first (one publisher per topic), so that a second driver for the device is
+    // refused before it touches the device
+    let lossless = driver.source == SourceKind::Replay && cli.speed == Speed::Max;
+    let config = iceoryx_config(&transport)?;
+    let node = create_node(&config, "mti-driver")?;
+    let delivery = if lossless {
+        Delivery::Lossless
+    } else {
+        Delivery::RealTime
+    };
+    let mut publisher = RawPublisher::new(&node, &cli.device, delivery)
+        .with_context(|| format!("publishing mti/{}/raw", cli.device))?;
+    let mut announcer = DeviceAnnouncer::new(
+        DeviceInfoPublisher::create(&node, &cli.device)
+            .with_context(|| format!("publishing mti/{}/device", cli.device))?,
+    );
+    let mut stats = StatsReporter::create(&node, &cli.device)
+        .with_context(|| format!("publishing mti/{}/stats", cli.device))?;
     let mut source: Box<dyn Source> = match driver.source {
         SourceKind::Sim => {
             let seed = driver.seed.unwrap_or_else(rand::random);
@@ -389,22 +408,7 @@ fn run(cli: Cli) -> Result<()> {
             Box::new(source)
         }
     };
-    let lossless = driver.source == SourceKind::Replay && cli.speed == Speed::Max;
-
-    let config = iceoryx_config(&transport)?;
-    let node = create_node(&config, "mti-driver")?;
-    let delivery = if lossless {
-        Delivery::Lossless
-    } else {
-        Delivery::RealTime
-    };
-    let mut publisher = RawPublisher::new(&node, &cli.device, delivery)
-        .with_context(|| format!("publishing mti/{}/raw", cli.device))?;
     tracing::info!(session = format!("{:016x}", publisher.session()), device = %cli.device, "publishing");
-    let mut announcer = DeviceAnnouncer::new(
-        DeviceInfoPublisher::create(&node, &cli.device)
-            .with_context(|| format!("publishing mti/{}/device", cli.device))?,
-    );
     announcer.announce(true, publisher.session(), &driver, source.as_ref());
     let mut recorder = match &cli.record {
         Some(path) => Some(open_recorder(
@@ -425,17 +429,29 @@ fn run(cli: Cli) -> Result<()> {
         }
     }
 
+    stats.tick(publisher.session(), source.as_ref());
     let mut last_report = Instant::now();
     let mut since_report = 0u64;
-    while let Some(sample) = source.next_sample(&stop)? {
+    // the loop's outcome, so that the final counters are sent however it ends
+    let outcome: Result<()> = loop {
+        let sample = match source.next_sample(&stop) {
+            Ok(Some(sample)) => sample,
+            Ok(None) => break Ok(()),
+            Err(e) => break Err(e.into()),
+        };
         if sample.new_session {
+            stats.new_session();
             publisher.new_session();
             tracing::info!(
                 session = format!("{:016x}", publisher.session()),
                 "new pass, new session"
             );
         }
-        let published = publisher.publish(sample.raw)?;
+        let published = match publisher.publish(sample.raw) {
+            Ok(published) => published,
+            Err(e) => break Err(e.into()),
+        };
+        stats.published();
         // after the sample: a new session is described at once
         announcer.announce(
             sample.new_session,
@@ -443,12 +459,15 @@ fn run(cli: Cli) -> Result<()> {
             &driver,
             source.as_ref(),
         );
-        if let Some(rec) = recorder.as_mut() {
-            record(rec, &published, sample.truth.as_ref())?;
+        stats.tick(publisher.session(), source.as_ref());
+        if let Some(rec) = recorder.as_mut()
+            && let Err(e) = record(rec, &published, sample.truth.as_ref())
+        {
+            break Err(e);
         }
         since_report += 1;
         if cli.count.is_some_and(|n| publisher.published() >= n) {
-            break;
+            break Ok(());
         }
         if last_report.elapsed() >= Duration::from_secs(10) {
             let rate = since_report as f64 / last_report.elapsed().as_secs_f64();
@@ -460,7 +479,9 @@ fn run(cli: Cli) -> Result<()> {
             last_report = Instant::now();
             since_report = 0;
         }
-    }
+    };
+    stats.finish(publisher.session(), source.as_ref());
+    outcome?;
     tracing::info!(published = publisher.published(), "stopped");
     if let Some(rec) = recorder {
         let counts = rec.finish().context("finishing the recording")?;
