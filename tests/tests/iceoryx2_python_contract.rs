@@ -186,8 +186,10 @@ fn a_consumer_that_creates_the_service_with_defaults_stops_the_driver() -> Resul
         "the driver published into a service made with other settings"
     );
     let err = String::from_utf8_lossy(&out.stderr);
+    // iceoryx2 refuses to open it: the existing service has fewer subscribers (or another
+    // limit) than the driver's settings ask for
     assert!(
-        err.contains("open publish-subscribe service `mti/imu0/raw`"),
+        err.contains("`mti/imu0/raw`") && err.contains("OpenError(DoesNotSupport"),
         "{err}"
     );
     Ok(())
