@@ -207,7 +207,17 @@ fn the_udev_rule_is_well_formed() {
     ] {
         assert!(text.contains(needle), "the rule lacks {needle}");
     }
-    if let Ok(out) = Command::new("udevadm").arg("verify").arg(&rule).output() {
+    // `udevadm verify` exists from systemd 254 on (Debian 12 ships 252)
+    let has_verify = Command::new("udevadm")
+        .args(["verify", "--help"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if has_verify {
+        let out = Command::new("udevadm")
+            .arg("verify")
+            .arg(&rule)
+            .output()
+            .expect("udevadm runs");
         assert!(
             out.status.success(),
             "udevadm verify: {}{}",
