@@ -29,7 +29,7 @@ pub enum ConfigError {
     },
     /// A top-level key is not one of the known sections, or is not a table.
     #[error(
-        "config file {path}: unknown section `{key}` (known: driver, filter, client, transport)"
+        "config file {path}: unknown section `{key}` (known: driver, filter, client, transport, bridge)"
     )]
     UnknownSection {
         /// The file.
