@@ -294,7 +294,7 @@ fn device_id_picks_the_right_one_of_two_ports_and_two_drivers_run_at_once() -> R
             "imu_a",
         ],
     )?;
-    let t = Duration::from_secs(20);
+    let t = Duration::from_secs(40);
     let a = device_info(&inst, "imu_a", t, |m| m.contains_key("device_id"))?;
     let b = device_info(&inst, "imu_b", t, |m| m.contains_key("device_id"))?;
     ensure!(
@@ -332,7 +332,7 @@ fn device_id_picks_the_right_one_of_two_ports_and_two_drivers_run_at_once() -> R
             "imu_c",
         ],
     )?;
-    let code = none.wait_exit(Duration::from_secs(15))?;
+    let code = none.wait_exit(Duration::from_secs(30))?;
     ensure!(
         code.is_some_and(|c| c != 0),
         "exit {code:?}: {}",

@@ -167,7 +167,7 @@ fn add(a: DecoderStats, b: DecoderStats) -> DecoderStats {
 }
 
 /// How long the first connection looks for the device asked for among several ports.
-const FIND_DEVICE_FOR: Duration = Duration::from_secs(3);
+const FIND_DEVICE_FOR: Duration = Duration::from_secs(10);
 
 impl SerialSource {
     /// Connects to the device now: a failure here (no port, no answer, a device error) is
