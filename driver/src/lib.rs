@@ -1,4 +1,5 @@
-//! The driver side of mti-shm: the Xbus codec of the MTi-10 series, the simulated MTi-10 and
+//! The driver side of mti-shm: device control over the Xbus codec (`mti-xbus`, re-exported as
+//! [`xbus`]), the simulated MTi-10 and
 //! its noise model, the sample sources, the raw publisher and the driver's counters
 //! ([`stats::StatsReporter`]).
 
@@ -9,4 +10,6 @@ pub mod publisher;
 pub mod sim;
 pub mod source;
 pub mod stats;
-pub mod xbus;
+
+/// The Xbus codec, the crate `mti-xbus` (here so that `mti_driver::xbus::…` paths stay).
+pub use mti_xbus as xbus;

@@ -1,8 +1,8 @@
-//! The Xbus codec of `mti-driver` and the device-information codec of `mti-schemas`, compiled
-//! in directly (neither depends on the rest of its crate), for the fuzz targets.
+//! The codecs under fuzzing: the Xbus codec (the crate `mti-xbus`, a normal dependency) and
+//! the device-information codec of `mti-schemas`, compiled in directly (it depends on nothing
+//! else of its crate, which needs iceoryx2).
 
-#[path = "../../driver/src/xbus/mod.rs"]
-pub mod xbus;
+pub use mti_xbus as xbus;
 
 #[path = "../../schemas/src/device_info/codec.rs"]
 pub mod device_info;

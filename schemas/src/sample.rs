@@ -2,7 +2,8 @@
 //! pointers and padding, and carry a versioned iceoryx2 type name: a process built against a
 //! different layout fails to open the service instead of misreading it.
 
-use iceoryx2::prelude::ZeroCopySend;
+use iceoryx2_bb_derive_macros::ZeroCopySend;
+use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
 /// One calibrated sample as the driver read it from the device (or the simulator, or a

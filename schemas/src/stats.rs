@@ -2,7 +2,8 @@
 //! ([`crate::names::stats_service_name`]) once a second and when it stops; the latest is kept
 //! for late subscribers. Tools and tests read these instead of the driver's log.
 
-use iceoryx2::prelude::ZeroCopySend;
+use iceoryx2_bb_derive_macros::ZeroCopySend;
+use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
 /// The driver's counters since it started (over every session and reconnection).

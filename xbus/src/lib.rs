@@ -6,12 +6,13 @@
 //! - [`mtdata2`]: MTData2 packets (all four precisions, coordinate bits), the decoded
 //!   [`MtData2`] struct and the MTData2 encoder.
 //! - [`messages`]: the typed [`Message`] of every MID, both directions.
-//! - [`json`]: [`decode_to_json`], the `mti-driver decode` tool.
+//! - `json` (feature `json`): `decode_to_json`, the `mti-driver decode` tool.
 //!
 //! Nothing here panics on input bytes: malformed input yields typed errors or is skipped and
 //! counted.
 
 pub mod frame;
+#[cfg(feature = "json")]
 pub mod json;
 pub mod messages;
 pub mod mtdata2;
@@ -21,6 +22,7 @@ pub use frame::{
     DEFAULT_MAX_PAYLOAD, DecoderStats, Frame, FrameDecoder, FrameError, checksum, encode_frame,
     frame_bytes, parse_frame,
 };
+#[cfg(feature = "json")]
 pub use json::{DecodeSummary, DecodeToJsonError, decode_to_json, frame_to_json, write_frame_json};
 pub use messages::{
     BaudCode, Configuration, ConfiguredDevice, DeviceId, DeviceType, ErrorCode, FirmwareRev,

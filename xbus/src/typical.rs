@@ -57,7 +57,7 @@ pub fn typical_stream(frames: usize) -> Result<Vec<u8>, TypicalStreamError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::xbus::FrameDecoder;
+    use crate::FrameDecoder;
 
     #[test]
     fn every_frame_has_the_stated_size_and_decodes() {

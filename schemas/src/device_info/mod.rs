@@ -7,7 +7,8 @@ mod codec;
 
 pub use codec::{DEVICE_INFO_BYTES, DeviceInfoError, decode, encode};
 
-use iceoryx2::prelude::ZeroCopySend;
+use iceoryx2_bb_derive_macros::ZeroCopySend;
+use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 use std::collections::BTreeMap;
 
 /// The device information sample: the driver's session and its metadata map (device id,
