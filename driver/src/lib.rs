@@ -7,6 +7,7 @@ pub mod config;
 pub mod device;
 pub mod emulator;
 pub mod publisher;
+pub mod run;
 pub mod sim;
 pub mod source;
 pub mod stats;

@@ -5,25 +5,17 @@ use clap::{Parser, Subcommand};
 use mti_config::{ConfigFile, TransportConfig};
 use mti_driver::config::{DriverConfig, DriverOverrides, SourceKind};
 use mti_driver::device::SetupRequest;
-use mti_driver::publisher::RawPublisher;
+use mti_driver::run::{Driver, open_recorder, record};
 use mti_driver::sim::SimConfig;
 use mti_driver::source::Source;
 use mti_driver::source::replay::{ReplaySource, Speed};
 use mti_driver::source::serial::{SerialSettings, SerialSource};
 use mti_driver::source::sim::SimSource;
-use mti_driver::stats::StatsReporter;
-use mti_recording::{ImuCovariance, ImuTruth, Recorder};
-use mti_schemas::RawImuSample;
-use mti_schemas::device_info::DeviceInfo;
 use mti_schemas::names::validate_device;
-use mti_transport::{Delivery, DeviceInfoPublisher, create_node, iceoryx_config};
+use mti_transport::{Delivery, create_node, iceoryx_config};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
-
-/// How often the driver repeats its device information on `mti/<device>/device`.
-const DEVICE_INFO_PERIOD: Duration = Duration::from_secs(1);
 
 /// Publishes raw Xsens MTi-10 samples (simulated, from a serial device, or replayed) on the
 /// iceoryx2 topic `mti/<device>/raw`.
@@ -339,24 +331,17 @@ fn run(cli: Cli) -> Result<()> {
         return Ok(());
     }
     let stop = install_stop()?;
-    // the topic first (one publisher per topic), so that a second driver for the device is
+    // the topics first (one publisher per topic), so that a second driver for the device is
     // refused before it touches the device
     let lossless = driver.source == SourceKind::Replay && cli.speed == Speed::Max;
-    let config = iceoryx_config(&transport)?;
-    let node = create_node(&config, "mti-driver")?;
     let delivery = if lossless {
         Delivery::Lossless
     } else {
         Delivery::RealTime
     };
-    let mut publisher = RawPublisher::new(&node, &cli.device, delivery)
+    let node = create_node(&iceoryx_config(&transport)?, "mti-driver")?;
+    let mut publishing = Driver::new(&node, &cli.device, driver.clone(), delivery)
         .with_context(|| format!("publishing mti/{}/raw", cli.device))?;
-    let mut announcer = DeviceAnnouncer::new(
-        DeviceInfoPublisher::create(&node, &cli.device)
-            .with_context(|| format!("publishing mti/{}/device", cli.device))?,
-    );
-    let mut stats = StatsReporter::create(&node, &cli.device)
-        .with_context(|| format!("publishing mti/{}/stats", cli.device))?;
     let mut source: Box<dyn Source> = match driver.source {
         SourceKind::Sim => {
             let seed = driver.seed.unwrap_or_else(rand::random);
@@ -398,178 +383,19 @@ fn run(cli: Cli) -> Result<()> {
             Box::new(source)
         }
     };
-    tracing::info!(session = format!("{:016x}", publisher.session()), device = %cli.device, "publishing");
-    announcer.announce(true, publisher.session(), &driver, source.as_ref());
-    let mut recorder = match &cli.record {
-        Some(path) => Some(open_recorder(
-            path,
-            &cli.device,
-            &driver,
-            source.metadata(),
-        )?),
-        None => None,
-    };
-    if lossless {
-        // Nothing may be lost: wait until someone listens.
-        while publisher.subscribers() == 0 {
-            if stop.load(std::sync::atomic::Ordering::Relaxed) {
-                return Ok(());
-            }
-            std::thread::sleep(Duration::from_millis(5));
-        }
+    tracing::info!(session = format!("{:016x}", publishing.session()), device = %cli.device, "publishing");
+    if let Some(path) = &cli.record {
+        publishing.record_to(path, source.as_ref())?;
     }
-
-    stats.tick(publisher.session(), source.as_ref());
-    let mut last_report = Instant::now();
-    let mut since_report = 0u64;
-    // the loop's outcome, so that the final counters are sent however it ends
-    let outcome: Result<()> = loop {
-        let sample = match source.next_sample(&stop) {
-            Ok(Some(sample)) => sample,
-            Ok(None) => break Ok(()),
-            Err(e) => break Err(e.into()),
-        };
-        if sample.new_session {
-            stats.new_session();
-            publisher.new_session();
-            tracing::info!(
-                session = format!("{:016x}", publisher.session()),
-                "new pass, new session"
-            );
-        }
-        let published = match publisher.publish(sample.raw) {
-            Ok(published) => published,
-            Err(e) => break Err(e.into()),
-        };
-        stats.published();
-        // after the sample: a new session is described at once
-        announcer.announce(
-            sample.new_session,
-            publisher.session(),
-            &driver,
-            source.as_ref(),
-        );
-        stats.tick(publisher.session(), source.as_ref());
-        if let Some(rec) = recorder.as_mut()
-            && let Err(e) = record(rec, &published, sample.truth.as_ref())
-        {
-            break Err(e);
-        }
-        since_report += 1;
-        if cli.count.is_some_and(|n| publisher.published() >= n) {
-            break Ok(());
-        }
-        if last_report.elapsed() >= Duration::from_secs(10) {
-            let rate = since_report as f64 / last_report.elapsed().as_secs_f64();
-            tracing::debug!(
-                published = publisher.published(),
-                rate_hz = format!("{rate:.1}"),
-                "status"
-            );
-            last_report = Instant::now();
-            since_report = 0;
-        }
-    };
-    stats.finish(publisher.session(), source.as_ref());
-    outcome?;
-    tracing::info!(published = publisher.published(), "stopped");
-    if let Some(rec) = recorder {
-        let counts = rec.finish().context("finishing the recording")?;
+    if lossless && !publishing.wait_for_subscriber(&stop) {
+        return Ok(());
+    }
+    publishing.run(source.as_mut(), &stop, cli.count)?;
+    if let Some(counts) = publishing
+        .finish_recording()
+        .context("finishing the recording")?
+    {
         tracing::info!(raw = counts.raw, truth = counts.truth, "recording written");
-    }
-    Ok(())
-}
-
-/// Creates a recording with what the driver knows in its metadata (the source's device id,
-/// product code and firmware, the rate, the configuration) and the configuration attached as
-/// `config.toml`.
-fn open_recorder(
-    path: &std::path::Path,
-    device: &str,
-    driver: &DriverConfig,
-    source_metadata: std::collections::BTreeMap<String, String>,
-) -> Result<Recorder> {
-    let cov = ImuCovariance::from_density(
-        driver.noise.gyr.noise_density,
-        driver.noise.acc.noise_density,
-        driver.rate,
-    );
-    let mut meta = device_metadata(driver, source_metadata);
-    let config = toml::to_string(driver).context("writing the configuration as TOML")?;
-    meta.insert("config".to_owned(), config.clone());
-    let mut rec = Recorder::create(path, device, cov, &meta)?;
-    rec.attach("config.toml", "application/toml", config.as_bytes())?;
-    Ok(rec)
-}
-
-/// What the driver tells about its device, in recordings and on `mti/<device>/device`: the
-/// source's own metadata (device id, product code, firmware, port …), the source kind, and
-/// the rate (the device's applied rate when the source knows it, else the requested one).
-fn device_metadata(
-    driver: &DriverConfig,
-    source_metadata: std::collections::BTreeMap<String, String>,
-) -> std::collections::BTreeMap<String, String> {
-    let mut meta = source_metadata;
-    meta.insert(
-        "source".to_owned(),
-        format!("{:?}", driver.source).to_lowercase(),
-    );
-    meta.entry("rate_hz".to_owned())
-        .or_insert_with(|| driver.rate.to_string());
-    meta
-}
-
-/// Announces the device on `mti/<device>/device`: at start, at each new session, and once
-/// every [`DEVICE_INFO_PERIOD`] for subscribers that came since.
-struct DeviceAnnouncer {
-    publisher: DeviceInfoPublisher,
-    /// When it was last sent; `None` before the first time.
-    last: Option<Instant>,
-    /// A failure was logged (it is not repeated).
-    warned: bool,
-}
-
-impl DeviceAnnouncer {
-    fn new(publisher: DeviceInfoPublisher) -> Self {
-        Self {
-            publisher,
-            last: None,
-            warned: false,
-        }
-    }
-
-    /// Sends the device information of `session` if `now` (a new session) or if it is due:
-    /// [`device_metadata`] without a replayed recording's `config` (a configuration, not the
-    /// device). A failure is logged once, not fatal: the samples matter more than their
-    /// description.
-    fn announce(&mut self, now: bool, session: u64, driver: &DriverConfig, source: &dyn Source) {
-        if !now && self.last.is_some_and(|t| t.elapsed() < DEVICE_INFO_PERIOD) {
-            return;
-        }
-        self.last = Some(Instant::now());
-        let mut meta = device_metadata(driver, source.metadata());
-        meta.remove("config");
-        let sent = DeviceInfo::new(session, &meta)
-            .map_err(anyhow::Error::from)
-            .and_then(|d| self.publisher.publish(&d).map_err(anyhow::Error::from));
-        if let Err(e) = sent
-            && !self.warned
-        {
-            tracing::warn!(error = %e, "cannot publish the device information (not repeated)");
-            self.warned = true;
-        }
-    }
-}
-
-fn record(rec: &mut Recorder, s: &RawImuSample, truth: Option<&ImuTruth>) -> Result<()> {
-    rec.raw(s)?;
-    if let Some(t) = truth {
-        rec.truth(&ImuTruth {
-            seq: s.seq,
-            session: s.session,
-            stamp_ns: s.stamp_ns,
-            ..*t
-        })?;
     }
     Ok(())
 }
