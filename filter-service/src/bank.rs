@@ -55,6 +55,12 @@ impl FilterBank {
         self.stats
     }
 
+    /// What the filter learned by the last sample, per axis (gyr x, y, z, acc x, y, z): the
+    /// measurement noise σ̂ (rad/s, m/s²) and the effective smoothing time constant (s).
+    pub fn learned(&self) -> ([f64; 6], [f64; 6]) {
+        (self.out.noise_std, self.out.smoothing_tau_s)
+    }
+
     /// Filters one raw sample. `publish_ns` of the result is left 0 for the publisher.
     pub fn process(&mut self, raw: &RawImuSample) -> FilteredImuSample {
         self.stats.samples += 1;

@@ -85,11 +85,40 @@ impl FilterConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum Statistic {
-    /// One t (and one α) per triad: t = ‖v‖ / sqrt(tr C_v) over x, y, z (the default).
-    #[default]
+    /// One t (and one α) per triad: t = ‖v‖ / sqrt(tr C_v) over x, y, z (the paper's).
     Triad,
     /// One t (and one α) per axis: t = |v| / sqrt(c).
     Axis,
+    /// One t (and one α) per triad from the axes' own normalised innovations:
+    /// t² = (1/n) Σ v_i²/c_i (n axes measured). Unlike `triad`, one axis with a large c
+    /// (following a vibration) does not hide a step on another: the default.
+    #[default]
+    Normalised,
+}
+
+/// Where msharkf's R̂ comes from (step 5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum NoiseEstimator {
+    /// The paper's Sage–Husa recursion on the innovation (bounded, samples within c1): it
+    /// learns motion and vibration as noise.
+    Innovation,
+    /// The same recursion on third differences of the measurement (two bands, the smaller
+    /// wins), where motion is not: the default.
+    #[default]
+    Difference,
+}
+
+/// How msharkf adapts Q̂_aa when `adapt_q` is set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum QEstimator {
+    /// Covariance matching with a trigger (`q_trigger`, `q_gain`, `b_q`, `q_max_factor`).
+    Matching,
+    /// The steady-state Q of the best-scoring smoother of a bank (unbiased-risk score over
+    /// `risk_window_s` / `risk_window_taus`): the default.
+    #[default]
+    Risk,
 }
 
 /// The initial state of an axis (`x0`).
@@ -226,6 +255,21 @@ pub struct TriadParams {
     /// Estimate the noise means q̂ and r̂ (shakf, msharkf only). Default false: they leak the
     /// sensor bias into r̂.
     pub estimate_means: bool,
+    /// Where msharkf's R̂ comes from: `"difference"` (default: third differences of the
+    /// measurement, where motion is not) or `"innovation"` (the paper's Sage–Husa form).
+    pub noise_estimator: NoiseEstimator,
+    /// How msharkf adapts Q̂_aa with `adapt_q`: `"risk"` (default: the bank of smoothers) or
+    /// `"matching"` (covariance matching with a trigger).
+    pub q_estimator: QEstimator,
+    /// Shortest scoring memory of the bank's smoothers, s (0.001–1000). Default 5: one
+    /// window for all, so that the smoothers' scores share their noise and compare finely.
+    pub risk_window_s: f64,
+    /// Scoring memory of a smoother in multiples of its time constant τ_j (when longer than
+    /// `risk_window_s`), dimensionless (0–1000). Default 0.
+    pub risk_window_taus: f64,
+    /// Longest scoring memory of the bank's smoothers, s (≥ `risk_window_s`, ≤ 1e4).
+    /// Default 1e4 (no cap).
+    pub risk_window_max_s: f64,
 }
 
 /// The largest forgetting factor accepted, so that d_k = (1 − b)/(1 − b^(k+1)) stays defined.
@@ -281,15 +325,20 @@ impl TriadParams {
             c1: 4.5,
             alpha_min: 1e-6,
             r_min_factor: 0.01,
-            r_max_factor: 1.0,
-            statistic: Statistic::Triad,
+            r_max_factor: 100.0,
+            statistic: Statistic::Normalised,
             statistic_memory: 0.15,
-            adapt_q: false,
+            adapt_q: true,
             b_q: 0.999,
             q_max_factor: 1e4,
             q_trigger: 1.5,
             q_gain: 0.1,
             estimate_means: false,
+            noise_estimator: NoiseEstimator::Difference,
+            q_estimator: QEstimator::Risk,
+            risk_window_s: 5.0,
+            risk_window_taus: 0.0,
+            risk_window_max_s: 1e4,
         }
     }
 
@@ -330,7 +379,15 @@ impl TriadParams {
         chk("b_q", self.b_q, 0.0, B_MAX)?;
         chk("q_max_factor", self.q_max_factor, 1.0, 1e12)?;
         chk("q_trigger", self.q_trigger, 1.0, 1e3)?;
-        chk("q_gain", self.q_gain, 1e-6, 1.0)
+        chk("q_gain", self.q_gain, 1e-6, 1.0)?;
+        chk("risk_window_s", self.risk_window_s, 1e-3, 1e3)?;
+        chk("risk_window_taus", self.risk_window_taus, 0.0, 1e3)?;
+        chk(
+            "risk_window_max_s",
+            self.risk_window_max_s,
+            self.risk_window_s,
+            1e4,
+        )
     }
 }
 
