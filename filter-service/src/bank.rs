@@ -240,7 +240,9 @@ mod tests {
             "first sample is the measurement"
         );
         for seq in 1..200 {
-            last = bank.process(&raw(1, seq, 1e-3 * (seq % 3) as f64));
+            // a constant rate plus white-ish noise (a multiplicative hash, ±5e-3 rad/s)
+            let noise = ((seq.wrapping_mul(2_654_435_761) % 1000) as f64 / 1000.0 - 0.5) * 1e-2;
+            last = bank.process(&raw(1, seq, 0.1 + noise));
         }
         for k in 0..6 {
             assert!(last.noise_std[k] > 0.0, "σ̂[{k}] = {}", last.noise_std[k]);
