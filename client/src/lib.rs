@@ -42,10 +42,10 @@ pub use wait::{Waitable, wait_any};
 use iceoryx2::prelude::Node;
 use mti_schemas::config::{ClientConfig, TransportConfig};
 use mti_schemas::names::validate_device;
-use mti_schemas::transport::{
-    DeviceInfoSubscriber, Ipc, TransportError, create_node, iceoryx_config,
-};
 use mti_schemas::{FilteredImuSample, RawImuSample};
+use mti_transport::{
+    DeviceInfoSubscriber, Ipc, StatsSubscriber, TransportError, create_node, iceoryx_config,
+};
 use thiserror::Error;
 
 /// Why a client operation failed.
@@ -61,6 +61,25 @@ pub enum ClientError {
     #[error(transparent)]
     Config(#[from] mti_schemas::config::ConfigError),
 }
+
+/// Each per-operation transport error is a [`ClientError::Transport`].
+macro_rules! transport_from {
+    ($($error:ident),*) => {$(
+        impl From<mti_transport::$error> for ClientError {
+            fn from(e: mti_transport::$error) -> Self {
+                ClientError::Transport(e.into())
+            }
+        }
+    )*};
+}
+transport_from!(
+    InstanceError,
+    NodeError,
+    OpenError,
+    PortError,
+    SendError,
+    ReceiveError
+);
 
 /// A connection to one device's topics: an iceoryx2 node in the configured instance.
 pub struct Client {
@@ -111,6 +130,15 @@ impl Client {
     /// code, firmware, port, rate …), repeated by the driver once a second.
     pub fn subscribe_device_info(&self) -> Result<DeviceInfoSubscriber, ClientError> {
         Ok(DeviceInfoSubscriber::create(&self.node, &self.device)?)
+    }
+
+    /// Subscribes to `mti/<device>/stats`, the driver's counters (published, lost frames,
+    /// decoder counts, reconnects, session), sent by the driver once a second and as it stops.
+    pub fn subscribe_stats(&self) -> Result<StatsSubscriber, ClientError> {
+        Ok(StatsSubscriber::create(
+            &self.node,
+            &mti_schemas::names::stats_service_name(&self.device),
+        )?)
     }
 
     /// Subscribes to the topic of sample type `T`. Works before the publisher exists: the

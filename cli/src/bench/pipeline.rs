@@ -11,8 +11,8 @@ use mti_client::Client;
 use mti_schemas::config::ClientConfig;
 use mti_schemas::names::Topic;
 use mti_schemas::time::monotonic_ns;
-use mti_schemas::transport::{create_node, iceoryx_config, open_topic};
 use mti_schemas::{FilteredImuSample, RawImuSample};
+use mti_transport::{create_node, iceoryx_config, open_topic};
 use std::os::unix::net::UnixDatagram;
 use std::time::{Duration, Instant};
 
@@ -166,7 +166,7 @@ const IDLE: Duration = Duration::from_secs(3);
 /// Waits until a service has `n` subscribers.
 fn wait_subscribers<T: std::fmt::Debug + ZeroCopySend + 'static>(
     data: &iceoryx2::service::port_factory::publish_subscribe::PortFactory<
-        mti_schemas::transport::Ipc,
+        mti_transport::Ipc,
         T,
         (),
     >,
@@ -191,7 +191,7 @@ fn wait_subscribers<T: std::fmt::Debug + ZeroCopySend + 'static>(
 /// relay's and the receiver's), samples: iceoryx2 drops what a lossless publisher sends into
 /// a full queue whose subscriber has not attached to the connection yet (it attaches on its
 /// first receive after the publisher appeared), so a deep queue covers the start.
-const REPLAY_BUFFER: usize = mti_schemas::transport::MAX_BUFFER_SIZE;
+const REPLAY_BUFFER: usize = mti_transport::MAX_BUFFER_SIZE;
 
 fn instance_toml(wake: Wake, lossless: bool) -> String {
     let mut t = String::new();
@@ -207,7 +207,7 @@ fn instance_toml(wake: Wake, lossless: bool) -> String {
 /// Waits until a service has a publisher, so a receive attaches to its connection.
 fn wait_publisher<T: std::fmt::Debug + ZeroCopySend + 'static>(
     data: &iceoryx2::service::port_factory::publish_subscribe::PortFactory<
-        mti_schemas::transport::Ipc,
+        mti_transport::Ipc,
         T,
         (),
     >,
@@ -317,9 +317,9 @@ fn mti_latency(wake: Wake, rate: f64, count: u64, warm: u64) -> Result<Latency> 
 
 /// The bare iceoryx2 receiving end in this process.
 struct IoxReceiver {
-    _node: Node<mti_schemas::transport::Ipc>,
-    sub: iceoryx2::port::subscriber::Subscriber<mti_schemas::transport::Ipc, FilteredImuSample, ()>,
-    listener: iceoryx2::port::listener::Listener<mti_schemas::transport::Ipc>,
+    _node: Node<mti_transport::Ipc>,
+    sub: iceoryx2::port::subscriber::Subscriber<mti_transport::Ipc, FilteredImuSample, ()>,
+    listener: iceoryx2::port::listener::Listener<mti_transport::Ipc>,
     hop1: roles::Hop<RawImuSample>,
     hop2: roles::Hop<FilteredImuSample>,
 }
@@ -334,12 +334,12 @@ impl IoxReceiver {
             .subscriber_builder()
             .buffer_size(buffer)
             .create()
-            .map_err(|e| anyhow::anyhow!("create subscriber: {e:?}"))?;
+            .context("create subscriber")?;
         let listener = hop2
             .event
             .listener_builder()
             .create()
-            .map_err(|e| anyhow::anyhow!("create listener: {e:?}"))?;
+            .context("create listener")?;
         Ok(Self {
             _node: node,
             sub,
@@ -352,10 +352,7 @@ impl IoxReceiver {
     /// Waits for the relay's publisher and attaches to its connection.
     fn attach(&self, inst: &mut Instance, relay: usize) -> Result<()> {
         wait_publisher(&self.hop2.data, inst, relay)?;
-        let _ = self
-            .sub
-            .receive()
-            .map_err(|e| anyhow::anyhow!("receive: {e:?}"))?;
+        let _ = self.sub.receive().context("receive")?;
         Ok(())
     }
 
@@ -364,10 +361,7 @@ impl IoxReceiver {
     fn receive(&self, c: &mut Collector, wake: Wake) -> Result<()> {
         let mut last = Instant::now();
         while !c.done() {
-            let got = self
-                .sub
-                .receive()
-                .map_err(|e| anyhow::anyhow!("receive: {e:?}"))?;
+            let got = self.sub.receive().context("receive")?;
             if let Some(s) = got {
                 let now = monotonic_ns();
                 let f = s.payload();
@@ -379,7 +373,7 @@ impl IoxReceiver {
                 Wake::Event => {
                     self.listener
                         .timed_wait(|_| {}, Duration::from_millis(100))
-                        .map_err(|e| anyhow::anyhow!("wait: {e:?}"))?;
+                        .context("wait")?;
                 }
                 Wake::Spin => std::hint::spin_loop(),
             }
@@ -547,17 +541,12 @@ pub fn cpu(kind: Kind, rate: f64, window: Duration) -> Result<Cpu> {
             let pids = (inst.proc(publisher).pid(), inst.proc(relay).pid());
             let mut received = 0u64;
             let r = measure(pids, settle, window, || {
-                while rx
-                    .sub
-                    .receive()
-                    .map_err(|e| anyhow::anyhow!("receive: {e:?}"))?
-                    .is_some()
-                {
+                while rx.sub.receive().context("receive")?.is_some() {
                     received += 1;
                 }
                 rx.listener
                     .timed_wait(|_| {}, Duration::from_millis(50))
-                    .map_err(|e| anyhow::anyhow!("wait: {e:?}"))?;
+                    .context("wait")?;
                 Ok(())
             })?;
             inst.proc(publisher).ensure_running()?;
@@ -700,11 +689,7 @@ pub fn replay(kind: Kind, file: &std::path::Path, expected: u64) -> Result<Repla
             let mut seq_ok = true;
             while received < expected && t_spawn.elapsed() < timeout {
                 let mut any = false;
-                while let Some(s) = rx
-                    .sub
-                    .receive()
-                    .map_err(|e| anyhow::anyhow!("receive: {e:?}"))?
-                {
+                while let Some(s) = rx.sub.receive().context("receive")? {
                     seq_ok &= s.payload().seq == received;
                     received += 1;
                     any = true;
@@ -718,7 +703,7 @@ pub fn replay(kind: Kind, file: &std::path::Path, expected: u64) -> Result<Repla
                     }
                     rx.listener
                         .timed_wait(|_| {}, Duration::from_millis(50))
-                        .map_err(|e| anyhow::anyhow!("wait: {e:?}"))?;
+                        .context("wait")?;
                 }
             }
             inst.proc(publisher).wait_success(Duration::from_secs(10))?;
