@@ -239,9 +239,11 @@ mod tests {
             last.smoothing_tau_s, [0.0; 6],
             "first sample is the measurement"
         );
-        for seq in 1..200 {
-            // a constant rate plus white-ish noise (a multiplicative hash, ±5e-3 rad/s)
-            let noise = ((seq.wrapping_mul(2_654_435_761) % 1000) as f64 / 1000.0 - 0.5) * 1e-2;
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for seq in 1..200u64 {
+            // a constant rate plus white noise of 5e-3 rad/s
+            let noise = 5e-3 * rng.sample::<f64, _>(rand_distr::StandardNormal);
             last = bank.process(&raw(1, seq, 0.1 + noise));
         }
         for k in 0..6 {

@@ -4,7 +4,9 @@
 //! from an isolated 1000σ spike; a run of 10⁶ steps.
 
 use mti_filter::config::{FilterConfig, InitialState, Statistic};
-use mti_filter::filters::{ImuFilter, Kf, Msharkf, StepInput, StepOutput, TriadResolved, build};
+use mti_filter::filters::{
+    ImuFilter, Kf, Msharkf, RAW_Q_OVER_R, StepInput, StepOutput, TriadResolved, build,
+};
 use mti_schemas::Algorithm;
 use mti_schemas::flags::filter as fl;
 use proptest::prelude::*;
@@ -166,7 +168,14 @@ fn check_step(
         );
         prop_assert!(st.r_hat >= pk.r_min && st.r_hat <= pk.r_max);
         prop_assert!(st.alpha >= pk.alpha_min && st.alpha <= 1.0);
-        prop_assert!(st.q_hat[0] >= pk.q_a && st.q_hat[0] <= pk.q_a_max.max(pk.q_a));
+        // with q_estimator = "risk" Q̂_aa comes from the bank: at most RAW_Q_OVER_R·R̂ (the R̂
+        // it was set with may since have moved by one step's adaptation)
+        let q_ceiling = pk.q_a_max.max(pk.q_a).max(1.01 * RAW_Q_OVER_R * pk.r_max);
+        prop_assert!(
+            st.q_hat[0] >= pk.q_a && st.q_hat[0] <= q_ceiling,
+            "Q̂ {:?}",
+            st.q_hat
+        );
         prop_assert!(st.q_hat[1] >= pk.q_b && st.q_hat[1] <= pk.q_b_max.max(pk.q_b));
     }
     Ok(())

@@ -310,7 +310,10 @@ impl Core {
             {
                 ax.r = r;
             }
-            if self.learn_q[t] {
+            // a sample beyond c1 (an outlier, or the first sample of a step, which α has
+            // already followed) does not score the smoothers: one spike would otherwise make
+            // every smoother but the raw one look bad for a whole window
+            if self.learn_q[t] && within_c1[i] {
                 let best = l.bank(z[i], ax.r, &self.bank[t]);
                 let q = ax.r * self.bank[t].q_over_r[best];
                 // max also maps a NaN to the bound

@@ -32,8 +32,9 @@ pub const BANK: usize = 10;
 const CHI2_1_MEDIAN_INV: f64 = 1.0 / 0.454_936;
 /// Smallest relative step of the median tracker.
 const MEDIAN_STEP_MIN: f64 = 1e-3;
-/// Q/R of the raw member (gain 1), dimensionless: large enough that the filter follows.
-const RAW_Q_OVER_R: f64 = 1e3;
+/// Q/R of the raw member (gain 1), dimensionless: large enough that the filter follows; the
+/// largest Q̂_aa/R̂ the bank sets.
+pub const RAW_Q_OVER_R: f64 = 1e3;
 
 /// Block length of the spectral floor, samples.
 pub const BLOCK: usize = 64;

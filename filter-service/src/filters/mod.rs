@@ -14,7 +14,7 @@ mod params;
 
 pub use engine::AxisSnapshot;
 pub use family::{Arkf, Kf, Msharkf, Shakf};
-pub use learn::{BANK, BANK_TAU_S};
+pub use learn::{BANK, BANK_TAU_S, RAW_Q_OVER_R};
 pub use none::Passthrough;
 pub use params::{BI_ALLAN_FACTOR, GM_ALLAN_PEAK, TriadResolved};
 
