@@ -88,12 +88,12 @@ fn check_term(t: &Term) -> Result<()> {
         || BOTH.contains(&t.key.as_str());
     ensure!(known, "unknown key {}", t.key);
     ensure!(
-        !(MATCH_ONLY.contains(&t.key.as_str()) && !matching),
+        !MATCH_ONLY.contains(&t.key.as_str()) || matching,
         "{} can only be matched, not assigned",
         t.key
     );
     ensure!(
-        !(ASSIGN_ONLY.contains(&t.key.as_str()) && matching),
+        !ASSIGN_ONLY.contains(&t.key.as_str()) || !matching,
         "{} can only be assigned",
         t.key
     );
