@@ -33,6 +33,18 @@ fn expected_names() -> Vec<String> {
             v.push(format!("hop_filter_client_{mode}_{stat}"));
         }
     }
+    for stat in ["p50", "p99"] {
+        v.push(format!("bridge_added_latency_{stat}"));
+        v.push(format!("bridge_e2e_latency_{stat}"));
+    }
+    for what in [
+        "bridge_missed",
+        "bridge_received",
+        "bridge_rate",
+        "zenoh_missed",
+    ] {
+        v.push(format!("{what}_2000hz"));
+    }
     for hz in [100, 2000] {
         for what in ["cpu", "rss"] {
             for p in ["driver", "filter"] {
@@ -119,6 +131,14 @@ fn bench_quick_reports_every_figure() {
         let f = figures
             .get(&name)
             .unwrap_or_else(|| panic!("{name} missing; got {:?}", figures.keys()));
+        if name.contains("_missed_") {
+            // Counts of lost samples: zero is the good value, and their ratio may be 0/0.
+            for key in ["value", "baseline_value"] {
+                let x = f[key].as_f64().unwrap_or(f64::NAN);
+                assert!(x.is_finite() && x >= 0.0, "{name}.{key} = {x}: {f}");
+            }
+            continue;
+        }
         for key in ["value", "baseline_value", "ratio"] {
             let x = f[key].as_f64().unwrap_or(f64::NAN);
             assert!(x.is_finite() && x > 0.0, "{name}.{key} = {x}: {f}");
