@@ -616,7 +616,7 @@ fn finish(
     let slow_long_pauses = t.slow_long_pauses;
     drop(t);
     let driver: DriverCounters = driver_counters(&soak.driver.logs);
-    let driver_published = logged_at_stop(&soak.driver.logs, "mti_driver", "published");
+    let driver_published = logged_at_stop(&soak.driver.logs, "mti_driver::run", "published");
     let filter_published = logged_at_stop(&soak.filter.logs, "mti_filter", "published");
     let filter_missed = logged_at_stop(&soak.filter.logs, "mti_filter", "missed");
     let l = soak.ledger.counts().clone();
