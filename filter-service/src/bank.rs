@@ -55,6 +55,12 @@ impl FilterBank {
         self.stats
     }
 
+    /// What the filter learned by the last sample, per axis (gyr x, y, z, acc x, y, z): the
+    /// measurement noise σ̂ (rad/s, m/s²) and the effective smoothing time constant (s).
+    pub fn learned(&self) -> ([f64; 6], [f64; 6]) {
+        (self.out.noise_std, self.out.smoothing_tau_s)
+    }
+
     /// Filters one raw sample. `publish_ns` of the result is left 0 for the publisher.
     pub fn process(&mut self, raw: &RawImuSample) -> FilteredImuSample {
         self.stats.samples += 1;
@@ -233,8 +239,12 @@ mod tests {
             last.smoothing_tau_s, [0.0; 6],
             "first sample is the measurement"
         );
-        for seq in 1..200 {
-            last = bank.process(&raw(1, seq, 1e-3 * (seq % 3) as f64));
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for seq in 1..200u64 {
+            // a constant rate plus white noise of 5e-3 rad/s
+            let noise = 5e-3 * rng.sample::<f64, _>(rand_distr::StandardNormal);
+            last = bank.process(&raw(1, seq, 0.1 + noise));
         }
         for k in 0..6 {
             assert!(last.noise_std[k] > 0.0, "σ̂[{k}] = {}", last.noise_std[k]);

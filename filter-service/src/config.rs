@@ -85,11 +85,40 @@ impl FilterConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum Statistic {
-    /// One t (and one α) per triad: t = ‖v‖ / sqrt(tr C_v) over x, y, z (the default).
-    #[default]
+    /// One t (and one α) per triad: t = ‖v‖ / sqrt(tr C_v) over x, y, z (the paper's).
     Triad,
     /// One t (and one α) per axis: t = |v| / sqrt(c).
     Axis,
+    /// One t (and one α) per triad from the axes' own normalised innovations:
+    /// t² = (1/n) Σ v_i²/c_i (n axes measured). Unlike `triad`, one axis with a large c
+    /// (following a vibration) does not hide a step on another: the default.
+    #[default]
+    Normalised,
+}
+
+/// Where msharkf's R̂ comes from (step 5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum NoiseEstimator {
+    /// The paper's Sage–Husa recursion on the innovation (bounded, samples within c1): it
+    /// learns motion and vibration as noise.
+    Innovation,
+    /// The same recursion on third differences of the measurement (two bands, the smaller
+    /// wins), where motion is not: the default.
+    #[default]
+    Difference,
+}
+
+/// How msharkf adapts Q̂_aa when `adapt_q` is set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum QEstimator {
+    /// Covariance matching with a trigger (`q_trigger`, `q_gain`, `b_q`, `q_max_factor`).
+    Matching,
+    /// The steady-state Q of the best-scoring smoother of a bank (unbiased-risk score over
+    /// `risk_window_s` and `risk_long_window_s`, admitted within `risk_margin`): the default.
+    #[default]
+    Risk,
 }
 
 /// The initial state of an axis (`x0`).
@@ -193,11 +222,12 @@ pub struct TriadParams {
     pub alpha_min: f64,
     /// Lower clamp of R̂ as a multiple of R0, dimensionless. Default 0.01.
     pub r_min_factor: f64,
-    /// Upper clamp of R̂ as a multiple of R0, dimensionless. Default 1: R0 from the noise
-    /// figure is the ceiling and R̂ adapts downwards only (with 100, R̂ ratchets up during
-    /// manoeuvres and vibration and the filter lags; see EVALUATION.md).
+    /// Upper clamp of R̂ as a multiple of R0, dimensionless. Default 4: R̂ learns a unit up to
+    /// twice as noisy (σ) as its figures; beyond that, what looks like noise is motion (a
+    /// multirotor's rotor lines alias into a 100 Hz stream as broadband "noise" 20–80× R0),
+    /// and capping R̂ errs towards less smoothing (EVALUATION.md).
     pub r_max_factor: f64,
-    /// The robust statistic: `"triad"` (default) or `"axis"`.
+    /// The robust statistic: `"normalised"` (default), `"triad"` or `"axis"`.
     pub statistic: Statistic,
     /// Memory of the robust statistic: the weight λ of the newest sample in a running mean of
     /// the normalised squared innovation t² of the samples within c1, from which α is computed; dimensionless, 0 < λ ≤ 1. λ = 1 is the paper's per-sample t. Default
@@ -226,6 +256,23 @@ pub struct TriadParams {
     /// Estimate the noise means q̂ and r̂ (shakf, msharkf only). Default false: they leak the
     /// sensor bias into r̂.
     pub estimate_means: bool,
+    /// Where msharkf's R̂ comes from: `"difference"` (default: third differences of the
+    /// measurement, where motion is not) or `"innovation"` (the paper's Sage–Husa form).
+    pub noise_estimator: NoiseEstimator,
+    /// How msharkf adapts Q̂_aa with `adapt_q`: `"risk"` (default: the bank of smoothers) or
+    /// `"matching"` (covariance matching with a trigger).
+    pub q_estimator: QEstimator,
+    /// Short scoring memory of the bank's smoothers, s (0.001–1000). Default 5: a smoother
+    /// whose score over this window exceeds the best one's by more than `risk_margin`·R̂ is
+    /// not chosen (it lags the motion now).
+    pub risk_window_s: f64,
+    /// Long scoring memory of the bank, s (≥ `risk_window_s`, ≤ 1e4). Default 60: among the
+    /// smoothers the short window admits, the best over this window is chosen (at rest the
+    /// long smoothers differ by less than a short window can resolve).
+    pub risk_long_window_s: f64,
+    /// How far above the best short-window score a smoother may be and still be chosen, as a
+    /// fraction of R̂ (0–1). Default 0.01.
+    pub risk_margin: f64,
 }
 
 /// The largest forgetting factor accepted, so that d_k = (1 − b)/(1 − b^(k+1)) stays defined.
@@ -281,15 +328,20 @@ impl TriadParams {
             c1: 4.5,
             alpha_min: 1e-6,
             r_min_factor: 0.01,
-            r_max_factor: 1.0,
-            statistic: Statistic::Triad,
+            r_max_factor: 4.0,
+            statistic: Statistic::Normalised,
             statistic_memory: 0.15,
-            adapt_q: false,
+            adapt_q: true,
             b_q: 0.999,
             q_max_factor: 1e4,
             q_trigger: 1.5,
             q_gain: 0.1,
             estimate_means: false,
+            noise_estimator: NoiseEstimator::Difference,
+            q_estimator: QEstimator::Risk,
+            risk_window_s: 5.0,
+            risk_long_window_s: 60.0,
+            risk_margin: 0.01,
         }
     }
 
@@ -330,7 +382,15 @@ impl TriadParams {
         chk("b_q", self.b_q, 0.0, B_MAX)?;
         chk("q_max_factor", self.q_max_factor, 1.0, 1e12)?;
         chk("q_trigger", self.q_trigger, 1.0, 1e3)?;
-        chk("q_gain", self.q_gain, 1e-6, 1.0)
+        chk("q_gain", self.q_gain, 1e-6, 1.0)?;
+        chk("risk_window_s", self.risk_window_s, 1e-3, 1e3)?;
+        chk("risk_margin", self.risk_margin, 0.0, 1.0)?;
+        chk(
+            "risk_long_window_s",
+            self.risk_long_window_s,
+            self.risk_window_s,
+            1e4,
+        )
     }
 }
 

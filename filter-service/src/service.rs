@@ -187,10 +187,15 @@ impl SamplePath {
                 "raw samples missed in the last 10 s"
             );
         }
-        tracing::debug!(
+        let (sd, tau) = self.bank.learned();
+        tracing::info!(
             published = now.published,
             sessions = now.bank.sessions,
-            "status"
+            noise_std_gyr_rad_s = ?[sd[0], sd[1], sd[2]],
+            noise_std_acc_m_s2 = ?[sd[3], sd[4], sd[5]],
+            smoothing_tau_gyr_s = ?[tau[0], tau[1], tau[2]],
+            smoothing_tau_acc_s = ?[tau[3], tau[4], tau[5]],
+            "status: what the filter learned"
         );
         now
     }

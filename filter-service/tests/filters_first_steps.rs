@@ -2,7 +2,9 @@
 //! independent Python implementation of `docs/msharkf.md` printed
 //! (`scripts/first_steps.py` → `scripts/first_steps.out`).
 
-use mti_filter::config::{FilterConfig, InitialState, Statistic, TriadParams};
+use mti_filter::config::{
+    FilterConfig, InitialState, NoiseEstimator, QEstimator, Statistic, TriadParams,
+};
 use mti_filter::filters::{Msharkf, StepInput, StepOutput, build};
 use mti_schemas::Algorithm;
 
@@ -44,8 +46,13 @@ fn base(v: [f64; 8]) -> TriadParams {
         alpha_min: 1e-6,
         r_min_factor: v[6],
         r_max_factor: v[7],
-        // the script follows docs/msharkf.md: the per-sample statistic
+        // the script follows docs/msharkf.md: the per-sample statistic, the paper's triad t,
+        // R̂ from the innovations, no Q̂ unless a case asks for it
         statistic_memory: 1.0,
+        statistic: Statistic::Triad,
+        noise_estimator: NoiseEstimator::Innovation,
+        q_estimator: QEstimator::Matching,
+        adapt_q: false,
         ..TriadParams::mti10_gyr()
     }
 }
@@ -204,7 +211,7 @@ fn defaults_derive_from_the_noise_figures() {
     assert!((g.q_b - sigma * sigma * (1.0 - phi * phi)).abs() < 1e-22);
     let n_a = 80e-6 * 9.80665;
     assert!((a.r0 - n_a * n_a * 100.0).abs() < 1e-15);
-    // the clamp chosen with `mti eval` (EVALUATION.md)
-    assert!((a.r_min - 0.01 * a.r0).abs() < 1e-18 && (a.r_max - a.r0).abs() < 1e-15);
+    // the clamp: R̂ is learned from the data within 0.01–4 R0 (EVALUATION.md)
+    assert!((a.r_min - 0.01 * a.r0).abs() < 1e-18 && (a.r_max - 4.0 * a.r0).abs() < 1e-15);
     assert_eq!((g.c0, g.statistic_memory), (1.5, 0.15));
 }

@@ -4,7 +4,9 @@
 //! from an isolated 1000σ spike; a run of 10⁶ steps.
 
 use mti_filter::config::{FilterConfig, InitialState, Statistic};
-use mti_filter::filters::{ImuFilter, Kf, Msharkf, StepInput, StepOutput, TriadResolved, build};
+use mti_filter::filters::{
+    ImuFilter, Kf, Msharkf, RAW_Q_OVER_R, StepInput, StepOutput, TriadResolved, build,
+};
 use mti_schemas::Algorithm;
 use mti_schemas::flags::filter as fl;
 use proptest::prelude::*;
@@ -166,7 +168,14 @@ fn check_step(
         );
         prop_assert!(st.r_hat >= pk.r_min && st.r_hat <= pk.r_max);
         prop_assert!(st.alpha >= pk.alpha_min && st.alpha <= 1.0);
-        prop_assert!(st.q_hat[0] >= pk.q_a && st.q_hat[0] <= pk.q_a_max.max(pk.q_a));
+        // with q_estimator = "risk" Q̂_aa comes from the bank: at most RAW_Q_OVER_R·R̂ (the R̂
+        // it was set with may since have moved by one step's adaptation)
+        let q_ceiling = pk.q_a_max.max(pk.q_a).max(1.01 * RAW_Q_OVER_R * pk.r_max);
+        prop_assert!(
+            st.q_hat[0] >= pk.q_a && st.q_hat[0] <= q_ceiling,
+            "Q̂ {:?}",
+            st.q_hat
+        );
         prop_assert!(st.q_hat[1] >= pk.q_b && st.q_hat[1] <= pk.q_b_max.max(pk.q_b));
     }
     Ok(())
@@ -472,4 +481,80 @@ fn a_gap_predicts_over_the_missing_samples() {
         p[0][0] - p0[0][0],
         5.0 * q_a
     );
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(12))]
+
+    /// Issue 14, acceptance 5: with the default configuration msharkf learns the noise of a
+    /// unit 0.5–2× as noisy as configured (`noise_std` within 25 %: a strong line next to
+    /// the periodogram's band leaks into its edge bins) while the body moves (a sinusoid up
+    /// to 200σ at up to 2 Hz, and a 95 Hz vibration line on the accelerometer up to 20σ at
+    /// 400 Hz), and its output is never further from the truth than the raw measurement.
+    #[test]
+    fn msharkf_learns_any_units_noise_while_moving(
+        scale in 0.5f64..2.0,
+        amp in 0.0f64..200.0,
+        freq in 0.05f64..2.0,
+        line in 0.0f64..20.0,
+        seed in any::<u64>(),
+    ) {
+        let rate: f64 = 400.0;
+        let cfg = FilterConfig::default();
+        let sigma0 = [cfg.gyr.noise_density, cfg.acc.noise_density].map(|n| n * rate.sqrt());
+        let mut f = Msharkf::new(&cfg, rate).expect("build");
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut out = StepOutput::default();
+        f.init(&TRUTH_GYR, &TRUTH_ACC, &mut out);
+        let (mut sq_raw, mut sq_out) = ([0.0; 2], [0.0; 2]);
+        let n = 40_000;
+        for k in 1..n {
+            let t = k as f64 / rate;
+            let mut z = [0.0; 6];
+            let mut truth = [0.0; 6];
+            for i in 0..6 {
+                let s0 = sigma0[i / 3];
+                let base = if i < 3 { TRUTH_GYR[i] } else { TRUTH_ACC[i - 3] };
+                let mut x = base + amp * s0 * (2.0 * std::f64::consts::PI * freq * t + i as f64).sin();
+                if i >= 3 {
+                    x += line * s0 * (2.0 * std::f64::consts::PI * 95.0 * t).sin();
+                }
+                truth[i] = x;
+                z[i] = x + scale * s0 * rng.sample::<f64, _>(StandardNormal);
+            }
+            f.step(
+                &StepInput {
+                    dt_s: 1.0 / rate,
+                    missed: 0,
+                    gyr: [z[0], z[1], z[2]],
+                    acc: [z[3], z[4], z[5]],
+                },
+                &mut out,
+            );
+            if k > n / 2 {
+                let y = [out.gyr[0], out.gyr[1], out.gyr[2], out.acc[0], out.acc[1], out.acc[2]];
+                for i in 0..6 {
+                    sq_raw[i / 3] += (z[i] - truth[i]).powi(2);
+                    sq_out[i / 3] += (y[i] - truth[i]).powi(2);
+                }
+            }
+        }
+        for i in 0..6 {
+            let want = scale * sigma0[i / 3];
+            prop_assert!(
+                (out.noise_std[i] / want - 1.0).abs() < 0.25,
+                "axis {i}: σ̂ {} vs {want}",
+                out.noise_std[i]
+            );
+            prop_assert!(out.smoothing_tau_s[i] >= 0.0 && out.smoothing_tau_s[i].is_finite());
+        }
+        for s in 0..2 {
+            prop_assert!(
+                sq_out[s] <= 1.02 * sq_raw[s],
+                "sensor {s}: filtered MSE {} vs raw {}",
+                sq_out[s],
+                sq_raw[s]
+            );
+        }
+    }
 }

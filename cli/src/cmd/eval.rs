@@ -2,12 +2,12 @@
 //! the simulator's truth.
 
 use crate::common::Common;
-use crate::eval::{self, Scenario, allan, metrics, oracle};
+use crate::eval::{self, Scenario, allan, metrics, oracle, suite};
 use anyhow::Result;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use mti_driver::config::DriverConfig;
-use mti_filter::config::FilterConfig;
+use mti_filter::config::{FilterConfig, NoiseEstimator, QEstimator};
 use mti_schemas::Algorithm;
 use serde::Serialize;
 
@@ -33,6 +33,17 @@ pub struct EvalArgs {
     /// walk, turn-on bias) by this factor.
     #[arg(long, default_value_t = 1.0)]
     noise_scale: f64,
+    /// Run the scenario suite instead (every motion class × noise scale 0.5, 1, 1.5, 2 ×
+    /// rate 100, 400, 1000 Hz); `--duration` sets every case's length (default rest 300 s,
+    /// the others 120 s); `--scenario`, `--seed`, `--rate` and `--noise-scale` do not apply.
+    #[arg(long)]
+    suite: bool,
+    /// The suite's seed set: `test` (acceptance) or `tuning` (what the defaults were tuned on).
+    #[arg(long, default_value = "test")]
+    seeds: suite::SeedSet,
+    /// Worker threads of the suite.
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -90,6 +101,9 @@ pub fn run(common: &Common, args: EvalArgs) -> Result<()> {
     mti_schemas::config::check_range("command line", "--noise-scale", args.noise_scale, 0.0, 1e3)?;
     if let Some(s) = args.duration {
         mti_schemas::config::check_range("command line", "--duration", s, 1.0, 1e7)?;
+    }
+    if args.suite {
+        return run_suite(&args, &driver, &filter);
     }
     let noise = scaled(&driver.noise, args.noise_scale);
     let scenarios: Vec<Scenario> = match args.scenario {
@@ -245,4 +259,143 @@ fn print_tables(lines: &[EvalLine]) {
                 .map_or("-".to_owned(), |r| format!("{r:.0} ms")),
         );
     }
+}
+
+/// The algorithms the suite scores, in report order (`raw` first).
+fn suite_entries(filter: &FilterConfig) -> Vec<suite::Entry> {
+    let with = |a: Algorithm| {
+        let mut c = filter.clone();
+        c.algorithm = a;
+        c
+    };
+    // today's msharkf before issue 14: R̂ from the innovations capped at R0, Q̂ by triggered
+    // covariance matching on the accelerometer only
+    let mut v1 = with(Algorithm::Msharkf);
+    for t in [&mut v1.gyr, &mut v1.acc] {
+        t.noise_estimator = NoiseEstimator::Innovation;
+        t.q_estimator = QEstimator::Matching;
+        t.r_max_factor = 1.0;
+    }
+    v1.gyr.adapt_q = false;
+    v1.gyr.b_q = 0.999;
+    v1.gyr.q_max_factor = 1e4;
+    // windowed innovation covariance matching (Mehra 1970, Mohamed & Schwarz 1999): R̂ and Q̂
+    // both from the innovations, R̂ free to learn a noisier sensor
+    let mut cm = v1.clone();
+    for t in [&mut cm.gyr, &mut cm.acc] {
+        t.r_max_factor = 100.0;
+        t.adapt_q = true;
+        t.b_q = 0.99;
+        t.q_max_factor = 1e10;
+    }
+    vec![
+        ("raw".to_owned(), with(Algorithm::None)),
+        ("kf".to_owned(), with(Algorithm::Kf)),
+        ("shakf".to_owned(), with(Algorithm::Shakf)),
+        ("msharkf-v1".to_owned(), v1),
+        ("innov-cm".to_owned(), cm),
+        ("msharkf".to_owned(), with(Algorithm::Msharkf)),
+    ]
+}
+
+fn run_suite(args: &EvalArgs, driver: &DriverConfig, filter: &FilterConfig) -> Result<()> {
+    let cases = suite::cases(args.seeds, args.duration);
+    let bar = ProgressBar::with_draw_target(Some(cases.len() as u64), ProgressDrawTarget::stderr());
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} suite [{bar:30}] {pos}/{len} cases {elapsed}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    let entries = suite_entries(filter);
+    let lines = suite::run(
+        &cases,
+        args.seeds,
+        &driver.noise,
+        &entries,
+        filter,
+        args.threads,
+        || bar.inc(1),
+    );
+    bar.finish_and_clear();
+    if args.json {
+        for l in &lines {
+            println!("{}", serde_json::to_string(l)?);
+        }
+    } else {
+        print_suite(&lines, "msharkf");
+    }
+    Ok(())
+}
+
+/// The suite's table for `algorithm`: per case the mean-of-axes RMSE of raw, the algorithm
+/// and the oracle per sensor, the ratios, and the worst cases.
+fn print_suite(lines: &[suite::SuiteLine], algorithm: &str) {
+    println!(
+        "{:<10} {:>5} {:>5} {:>6} | {:>9} {:>9} {:>9} {:>6} {:>6} | {:>9} {:>9} {:>9} {:>6} {:>6}",
+        "class",
+        "noise",
+        "Hz",
+        "seed",
+        "gyr raw",
+        algorithm,
+        "oracle",
+        "/raw",
+        "/orc",
+        "acc raw",
+        algorithm,
+        "oracle",
+        "/raw",
+        "/orc"
+    );
+    let mut worst_raw: [(f64, String); 2] = Default::default();
+    let mut worst_oracle: [(f64, String); 2] = Default::default();
+    let mut failing = 0;
+    for l in lines.iter().filter(|l| l.algorithm == algorithm) {
+        let m = l.rmse.means();
+        let raw = l.raw_rmse.means();
+        let o = l.oracle_rmse.means();
+        let c = &l.case;
+        let name = format!("{} ×{} {} Hz", c.class, c.noise_scale, c.rate_hz);
+        for k in 0..2 {
+            if c.class != "rest" && m[k] / raw[k] > worst_raw[k].0 {
+                worst_raw[k] = (m[k] / raw[k], name.clone());
+            }
+            if m[k] / o[k] > worst_oracle[k].0 {
+                worst_oracle[k] = (m[k] / o[k], name.clone());
+            }
+        }
+        let f = suite::failures(l);
+        if !f.is_empty() {
+            failing += 1;
+        }
+        println!(
+            "{:<10} {:>5} {:>5} {:>6} | {:>9.3e} {:>9.3e} {:>9.3e} {:>6.3} {:>6.3} | {:>9.3e} {:>9.3e} {:>9.3e} {:>6.3} {:>6.3}{}",
+            c.class,
+            c.noise_scale,
+            c.rate_hz,
+            c.seed,
+            raw[0],
+            m[0],
+            o[0],
+            m[0] / raw[0],
+            m[0] / o[0],
+            raw[1],
+            m[1],
+            o[1],
+            m[1] / raw[1],
+            m[1] / o[1],
+            if f.is_empty() {
+                String::new()
+            } else {
+                format!("  FAIL {}", f.join("; "))
+            }
+        );
+    }
+    for (k, sensor) in ["gyr", "acc"].iter().enumerate() {
+        println!(
+            "worst {sensor}: {algorithm}/raw {:.3} ({}), {algorithm}/oracle {:.3} ({})",
+            worst_raw[k].0, worst_raw[k].1, worst_oracle[k].0, worst_oracle[k].1
+        );
+    }
+    println!("cases failing acceptance: {failing}");
 }

@@ -7,6 +7,7 @@
 pub mod allan;
 pub mod metrics;
 pub mod oracle;
+pub mod suite;
 
 use mti_driver::sim::{NoiseConfig, Profile, SimConfig, Simulator};
 use mti_filter::bank::FilterBank;

@@ -3,9 +3,10 @@
 //! (`docs/msharkf.md` §One step, §Robustness). The algorithms differ only in [`Mode`].
 
 use super::axis::{Axis, Predict};
+use super::learn::{BankConsts, Learner, SpectralConsts, q_over_r};
 use super::params::TriadResolved;
 use super::{BuildError, StepInput, StepOutput};
-use crate::config::{FilterConfig, InitialState, Statistic};
+use crate::config::{FilterConfig, InitialState, NoiseEstimator, QEstimator, Statistic};
 use mti_schemas::flags::filter as fl;
 
 /// How R̂ is estimated (step 5).
@@ -51,6 +52,12 @@ pub struct AxisSnapshot {
     pub alpha: f64,
     /// Whether the axis holds a state (false until its first finite measurement).
     pub live: bool,
+    /// Index into [`super::BANK_TAU_S`] of the best-scoring smoother of the bank (msharkf with
+    /// `q_estimator = "risk"`; 0 otherwise).
+    pub bank_best: usize,
+    /// msharkf's noise estimates behind R̂: the two difference bands and the spectral floor,
+    /// u² (the prior R0 before any data).
+    pub noise_parts: [f64; 3],
 }
 
 /// The six-axis engine.
@@ -69,6 +76,16 @@ pub(crate) struct Core {
     x_bound: [f64; 2],
     /// Running mean of t² per statistic (index 3·triad for `triad`, the axis for `axis`).
     t2_mean: [f64; 6],
+    /// What each axis learns (msharkf's R̂ from differences, the bank behind Q̂).
+    learn: [Learner; 6],
+    /// The bank's constants per triad.
+    bank: [BankConsts; 2],
+    /// The spectral floor's tables.
+    spectral: SpectralConsts,
+    /// Per triad: R̂ from differences (msharkf, `noise_estimator = "difference"`).
+    learn_r: [bool; 2],
+    /// Per triad: Q̂_aa from the bank (msharkf, `adapt_q`, `q_estimator = "risk"`).
+    learn_q: [bool; 2],
 }
 
 impl Core {
@@ -84,6 +101,17 @@ impl Core {
         ];
         let p_bound = params.map(|p| P_BOUND_FACTOR * p.r0.max(p.p0));
         let x_bound = params.map(|p| X_BOUND_FACTOR * p.max_abs);
+        let bank = params.map(|p| {
+            BankConsts::new(
+                rate_hz,
+                p.risk_window_s,
+                p.risk_long_window_s,
+                p.risk_margin,
+            )
+        });
+        let msharkf = mode.noise == NoiseMode::Gated;
+        let learn_r = params.map(|p| msharkf && p.noise_estimator == NoiseEstimator::Difference);
+        let learn_q = params.map(|p| msharkf && p.adapt_q && p.q_estimator == QEstimator::Risk);
         Ok(Core {
             mode,
             params,
@@ -92,6 +120,11 @@ impl Core {
             p_bound,
             x_bound,
             t2_mean: [1.0; 6],
+            learn: [Learner::start(0.0, params[0].r0, &bank[0]); 6],
+            bank,
+            spectral: SpectralConsts::new(),
+            learn_r,
+            learn_q,
         })
     }
 
@@ -110,6 +143,12 @@ impl Core {
             q_hat: a.q,
             alpha: a.alpha,
             live: a.live,
+            bank_best: self.learn[i].best,
+            noise_parts: [
+                self.learn[i].power[0],
+                self.learn[i].power[1],
+                self.learn[i].floor,
+            ],
         })
     }
 
@@ -122,6 +161,7 @@ impl Core {
                 let k = 3 * t + i;
                 let p = &self.params[t];
                 self.axes[k] = if zi.abs() <= p.max_abs {
+                    self.learn[k] = Learner::start(zi, p.r0, &self.bank[t]);
                     start_axis(p, zi)
                 } else {
                     out.flags |= fl::NONFINITE_INPUT;
@@ -174,6 +214,7 @@ impl Core {
                 meas[i] = ok[i];
             } else if ok[i] {
                 *ax = start_axis(p, z[i]);
+                self.learn[i] = Learner::start(z[i], p.r0, &self.bank[i / 3]);
             }
             v[i] = z[i] - ax.output() - ax.r_mean;
             s[i] = ax.hph();
@@ -189,12 +230,18 @@ impl Core {
             for (t, p) in params.iter().enumerate() {
                 let l = 3 * t..3 * t + 3;
                 match p.statistic {
-                    Statistic::Triad => {
+                    Statistic::Triad | Statistic::Normalised => {
+                        let normalised = p.statistic == Statistic::Normalised;
                         let (mut vv, mut cc) = (0.0, 0.0);
                         for i in l.clone() {
                             if meas[i] {
-                                vv += v[i] * v[i];
-                                cc += c[i];
+                                if normalised {
+                                    vv += v[i] * v[i] / c[i];
+                                    cc += 1.0;
+                                } else {
+                                    vv += v[i] * v[i];
+                                    cc += c[i];
+                                }
                             }
                         }
                         let (a, w) = remembered_factor(&mut self.t2_mean[3 * t], vv, cc, p);
@@ -231,6 +278,9 @@ impl Core {
                     continue;
                 }
                 let ax = &mut axes[i];
+                if self.learn_r[i / 3] {
+                    continue;
+                }
                 let v2 = if gated {
                     (v[i] * v[i]).min(p.c1 * p.c1 * c[i])
                 } else {
@@ -248,6 +298,36 @@ impl Core {
                 }
             }
         }
+        // Step 5, msharkf: R̂ from the differences of the measurement, Q̂_aa from the bank.
+        for i in 0..6 {
+            let t = i / 3;
+            if !(self.learn_r[t] || self.learn_q[t]) {
+                continue;
+            }
+            let l = &mut self.learn[i];
+            if !meas[i] || input.missed > 0 {
+                l.break_history();
+                if !meas[i] {
+                    continue;
+                }
+            }
+            let p = &params[t];
+            let ax = &mut axes[i];
+            if self.learn_r[t]
+                && let Some(r) = l.noise(z[i], p.b, p.r_min, p.r_max, &self.spectral)
+            {
+                ax.r = r;
+            }
+            // a sample beyond c1 (an outlier, or the first sample of a step, which α has
+            // already followed) does not score the smoothers: one spike would otherwise make
+            // every smoother but the raw one look bad for a whole window
+            if self.learn_q[t] && within_c1[i] {
+                let gain = l.bank(z[i], ax.r, &self.bank[t]);
+                let q = ax.r * q_over_r(gain);
+                // max also maps a NaN to the bound
+                ax.q[0] = q.max(p.q_a);
+            }
+        }
         // Step 6.
         let r = [0, 1, 2, 3, 4, 5].map(|i| axes[i].r);
         let kv = update6(axes, &meas, &alpha, &r, &v, &s);
@@ -255,12 +335,13 @@ impl Core {
             let matching = self.mode.noise == NoiseMode::Gated;
             for i in 0..6 {
                 let p = &params[i / 3];
-                if meas[i] && (p.adapt_q || p.estimate_means) {
+                let matching_q = p.adapt_q && !self.learn_q[i / 3];
+                if meas[i] && (matching_q || p.estimate_means) {
                     adapt_q(
                         &mut axes[i],
                         p,
                         kv[i],
-                        matching.then_some((v[i] * v[i], c[i], within_c1[i])),
+                        (matching && matching_q).then_some((v[i] * v[i], c[i], within_c1[i])),
                     );
                 }
             }
@@ -274,6 +355,7 @@ impl Core {
                 flags |= fl::DIVERGENCE_RESET;
                 let p = &params[t];
                 *ax = if ok[i] {
+                    self.learn[i] = Learner::start(z[i], p.r0, &self.bank[t]);
                     Axis::start(z[i], p.p0, p.r0, [p.q_a, p.q_b], p.b, p.b_q)
                 } else {
                     Axis::EMPTY

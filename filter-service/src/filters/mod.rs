@@ -8,11 +8,13 @@
 mod axis;
 mod engine;
 mod family;
+mod learn;
 mod none;
 mod params;
 
 pub use engine::AxisSnapshot;
 pub use family::{Arkf, Kf, Msharkf, Shakf};
+pub use learn::{BANK, BANK_TAU_S, RAW_Q_OVER_R};
 pub use none::Passthrough;
 pub use params::{BI_ALLAN_FACTOR, GM_ALLAN_PEAK, TriadResolved};
 

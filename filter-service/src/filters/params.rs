@@ -1,7 +1,7 @@
 //! The parameters of one triad resolved at a stream rate: every derived default filled in
 //! (`docs/msharkf.md` §Parameters).
 
-use crate::config::{InitialState, Statistic, TriadParams};
+use crate::config::{InitialState, NoiseEstimator, QEstimator, Statistic, TriadParams};
 
 /// Allan-deviation peak of a first-order Gauss–Markov process of unit σ (at τ ≈ 1.89·τ_c).
 /// The simulator scales its bias so that this peak reads 0.664·B; the default `q_b` inverts
@@ -60,6 +60,16 @@ pub struct TriadResolved {
     pub q_gain: f64,
     /// Whether the noise means q̂, r̂ are estimated (shakf, msharkf).
     pub estimate_means: bool,
+    /// Where msharkf's R̂ comes from.
+    pub noise_estimator: NoiseEstimator,
+    /// How msharkf adapts Q̂_aa.
+    pub q_estimator: QEstimator,
+    /// Short scoring memory of the bank, s.
+    pub risk_window_s: f64,
+    /// Long scoring memory of the bank, s.
+    pub risk_long_window_s: f64,
+    /// Admission margin of the short-window score, fraction of R̂.
+    pub risk_margin: f64,
 }
 
 impl TriadResolved {
@@ -101,6 +111,11 @@ impl TriadResolved {
             q_trigger: p.q_trigger,
             q_gain: p.q_gain,
             estimate_means: p.estimate_means,
+            noise_estimator: p.noise_estimator,
+            q_estimator: p.q_estimator,
+            risk_window_s: p.risk_window_s,
+            risk_long_window_s: p.risk_long_window_s,
+            risk_margin: p.risk_margin,
         }
     }
 }

@@ -1,0 +1,484 @@
+//! What msharkf learns from the data beside the paper's recursions (`docs/msharkf.md`
+//! §Learning the noise and the process noise):
+//!
+//! - **The measurement noise R̂**, from where motion is not. White noise is flat up to
+//!   Nyquist; a platform's motion lives at low frequencies and its vibration in bands. The
+//!   third difference Δ³z (normalised to unit white-noise gain, /√20) removes a signal's
+//!   value, slope and curvature, and passes white noise unchanged; its lag-2 form (zeros at
+//!   DC and at Nyquist, peak at f_s/4) does the same for a different band. Their power is
+//!   a plain mean over the first residuals, then tracked as a median (a quantile tracker:
+//!   impacts and heel strikes move a median, not a mean).
+//! - Beside them, a **spectral floor**: every 64 samples a Hann-windowed periodogram over
+//!   f_s/16 – f_s/2; each bin enters a forgetting mean (clipped at 3× it), and the floor is
+//!   the band's lower quartile of those means, corrected for its bias (a quarter of the band
+//!   free of vibration is enough). R̂ is the smaller of the differences and the floor: the
+//!   differences are fooled by lines, the periodogram by steps, not both by the same motion.
+//!   Before the first block R̂ is at most the prior R0; while the floor has fewer than four
+//!   blocks, R̂ is the floor alone (the smaller of two noisy estimates is biased low).
+//! - **The process noise Q̂_aa**, from a bank of fixed-gain smoothers run beside the filter,
+//!   one per smoothing time constant τ_j. Each is scored by its estimated mean-square error,
+//!   the unbiased risk (z − y_j)² + 2·R̂·K_j (Mallows' C_p, Stein's unbiased risk estimate),
+//!   over two exponential windows: a short one (seconds) that sees a lag at once, and a long
+//!   one (a minute) that resolves the small differences between long smoothers at rest. A
+//!   smoother is admitted while its short-window score is within a margin of the best one's;
+//!   among the admitted, the best long-window score wins, and Q̂_aa is the process noise whose
+//!   steady-state gain is that smoother's. So the filter gives up smoothing as soon as a
+//!   motion makes it cost accuracy, and at rest it smooths as long as the data supports.
+
+/// Smoothing time constants of the bank, s (0: the raw measurement).
+pub const BANK_TAU_S: [f64; BANK] = [
+    0.0, 0.005, 0.02, 0.08, 0.32, 1.28, 5.12, 20.48, 81.92, 327.68,
+];
+/// The short window's admission margin while it is young: this many times R̂/√n beside
+/// the margin, for n samples scored.
+const YOUNG_MARGIN: f64 = 2.0;
+/// Difference residuals that enter R̂ as a plain mean before the quantile tracker takes over.
+const NOISE_YOUNG: u32 = 256;
+/// Weight of R̂'s prior in the plain mean, samples.
+const NOISE_PRIOR: f64 = 8.0;
+/// The bank holds its longest smoother while fewer than 1/this samples are scored (as long
+/// as R̂ is still young).
+const WARM_WEIGHT: f64 = 1.0 / BLOCK as f64;
+/// While the short window is young (n samples scored), the newest sample weighs this many
+/// times 1/n.
+const YOUNG_RECENCY: f64 = 2.0;
+/// Number of smoothers in the bank.
+pub const BANK: usize = 10;
+/// 1 / median of χ²₁ (the median of d² is 0.4549 σ² for white noise d).
+const CHI2_1_MEDIAN_INV: f64 = 1.0 / 0.454_936;
+/// Smallest relative step of the median tracker.
+const MEDIAN_STEP_MIN: f64 = 1e-3;
+/// Q/R of the raw member (gain 1), dimensionless: large enough that the filter follows; the
+/// largest Q̂_aa/R̂ the bank sets.
+pub const RAW_Q_OVER_R: f64 = 1e3;
+
+/// Block length of the spectral floor, samples.
+pub const BLOCK: usize = 64;
+/// First periodogram bin of the spectral floor's band (f_s/16: below it motion lives).
+const BAND_FIRST: usize = BLOCK / 16;
+/// Bins of the band, f_s/16 up to (not including) Nyquist.
+pub(crate) const BAND: usize = BLOCK / 2 - BAND_FIRST;
+/// Weight of a new block in the per-bin means of the floor (once 1/blocks is below it).
+const BLOCK_WEIGHT: f64 = 1.0 / 32.0;
+/// Blocks before the floor counts towards R̂; they enter the per-bin means unclipped.
+const YOUNG_BLOCKS: u32 = 4;
+/// The floor is this quantile of the band's per-bin means: a quarter of the band free of
+/// vibration is enough.
+const FLOOR_QUANTILE: usize = BAND / 4;
+/// The standard normal's quantile at [`FLOOR_QUANTILE`]/[`BAND`] (25 %), for the bias of a low
+/// quantile of per-bin means that each scatter by 1/√M around the noise level.
+const Z_QUARTER: f64 = 0.674;
+
+/// Constants of the spectral floor: the Hann window and the FFT's tables.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct SpectralConsts {
+    hann: [f64; BLOCK],
+    /// Σ w².
+    hann_power: f64,
+    /// e^(−2πi k/BLOCK) for k < BLOCK/2, (re, im).
+    twiddle: [(f64, f64); BLOCK / 2],
+    bitrev: [u8; BLOCK],
+}
+
+impl SpectralConsts {
+    /// The tables.
+    pub fn new() -> Self {
+        let n = BLOCK as f64;
+        let hann: [f64; BLOCK] = std::array::from_fn(|i| {
+            0.5 * (1.0 - (2.0 * std::f64::consts::PI * i as f64 / n).cos())
+        });
+        let twiddle = std::array::from_fn(|k| {
+            let a = -2.0 * std::f64::consts::PI * k as f64 / n;
+            (a.cos(), a.sin())
+        });
+        let bits = BLOCK.trailing_zeros();
+        let bitrev = std::array::from_fn(|i| ((i as u32).reverse_bits() >> (32 - bits)) as u8);
+        Self {
+            hann_power: hann.iter().map(|w| w * w).sum(),
+            hann,
+            twiddle,
+            bitrev,
+        }
+    }
+
+    /// The periodogram of a block over the band, scaled so that white noise of variance R
+    /// reads R in every bin on average, u².
+    #[cold]
+    fn band(&self, block: &[f64; BLOCK]) -> [f64; BAND] {
+        let mean = block.iter().sum::<f64>() / BLOCK as f64;
+        let mut re = [0.0; BLOCK];
+        let mut im = [0.0; BLOCK];
+        for i in 0..BLOCK {
+            re[self.bitrev[i] as usize] = (block[i] - mean) * self.hann[i];
+        }
+        let mut len = 2;
+        while len <= BLOCK {
+            let half = len / 2;
+            let step = BLOCK / len;
+            for start in (0..BLOCK).step_by(len) {
+                for k in 0..half {
+                    let (wr, wi) = self.twiddle[k * step];
+                    let (a, b) = (start + k, start + k + half);
+                    let tr = wr * re[b] - wi * im[b];
+                    let ti = wr * im[b] + wi * re[b];
+                    re[b] = re[a] - tr;
+                    im[b] = im[a] - ti;
+                    re[a] += tr;
+                    im[a] += ti;
+                }
+            }
+            len *= 2;
+        }
+        std::array::from_fn(|j| {
+            let k = BAND_FIRST + j;
+            (re[k] * re[k] + im[k] * im[k]) / self.hann_power
+        })
+    }
+}
+
+impl Default for SpectralConsts {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// The bank's constants at one stream rate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct BankConsts {
+    /// Gain K_j = 1/(1 + τ_j f_s).
+    pub k: [f64; BANK],
+    /// Weight of the newest sample in the short-window scores.
+    pub w_short: f64,
+    /// Weight of the newest sample in the long-window scores.
+    pub w_long: f64,
+    /// Admission margin of the short-window score, fraction of R̂.
+    pub margin: f64,
+    /// Each smoother's score on white noise at its gain K_j, in units of R: the mean squared
+    /// residual 2(1 − K)²/(2 − K) plus 2K. The long window's prior.
+    pub white: [f64; BANK],
+}
+
+/// Q/R whose steady-state local-level gain is `k`: K²/(1 − K), at most [`RAW_Q_OVER_R`].
+#[inline]
+pub(crate) fn q_over_r(k: f64) -> f64 {
+    if k >= 1.0 {
+        RAW_Q_OVER_R
+    } else {
+        (k * k / (1.0 - k)).min(RAW_Q_OVER_R)
+    }
+}
+
+impl BankConsts {
+    /// The bank at `rate_hz`, scored over `window_s` (short) and `long_window_s`, admitting
+    /// smoothers within `margin`·R̂ of the best short-window score.
+    pub fn new(rate_hz: f64, window_s: f64, long_window_s: f64, margin: f64) -> Self {
+        let k = BANK_TAU_S.map(|t| 1.0 / (1.0 + t * rate_hz));
+        let weight = |win: f64| 1.0 / (rate_hz * win).max(1.0);
+        Self {
+            k,
+            w_short: weight(window_s),
+            w_long: weight(long_window_s.max(window_s)),
+            margin,
+            white: k.map(|k| 2.0 * (1.0 - k) * (1.0 - k) / (2.0 - k) + 2.0 * k),
+        }
+    }
+}
+
+/// The learning state of one axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Learner {
+    /// Past measurements z_{k−1} … z_{k−6}, u.
+    hist: [f64; 6],
+    /// How many of `hist` hold a measurement of the current run (≤ 6).
+    filled: u8,
+    /// The configured noise R0, u²: R̂'s ceiling until the spectral floor has a block.
+    prior: f64,
+    /// Noise power of the two difference residuals, u².
+    pub power: [f64; 2],
+    /// Difference residuals seen since the start (the first [`NOISE_YOUNG`] enter a plain
+    /// mean).
+    diff_n: u32,
+    /// The smoothers' outputs, u.
+    y: [f64; BANK],
+    /// Their short-window scores (estimated MSE + R̂), u².
+    risk: [f64; BANK],
+    /// Short-window mean of their squared residuals (z − y_j)², u².
+    sq: [f64; BANK],
+    /// Long-window mean of the same, the data's part, u²: the window's prior weight
+    /// `long_prior` rests on each smoother's white-noise value, in units of today's R̂.
+    sq_long: [f64; BANK],
+    /// The weight the long window still gives its prior (1 at the start, decaying by the
+    /// window's weight per sample).
+    long_prior: f64,
+    /// Their current gains: a growing mean (g ← g/(1 + g), 1/n) until it reaches K_j.
+    gain: [f64; BANK],
+    /// The scores' weight of the newest sample while they are younger than their window
+    /// (1/n, by the same recursion).
+    score_weight: f64,
+    /// Index of the best-scoring smoother.
+    pub best: usize,
+    /// The current block of the spectral floor, and how many samples it holds.
+    block: [f64; BLOCK],
+    in_block: usize,
+    /// The band's per-bin periodogram means, u².
+    psd: [f64; BAND],
+    /// The spectral floor: a low quantile of `psd`, corrected for its bias, u².
+    pub floor: f64,
+    /// Blocks seen since the start.
+    blocks: u32,
+}
+
+impl Learner {
+    /// A learner that starts at measurement `z` with prior noise `r0`.
+    pub fn start(z: f64, r0: f64, bank: &BankConsts) -> Self {
+        let risk = bank.k.map(|k| r0 * (1.0 + k / (2.0 - k)));
+        let sq = std::array::from_fn(|j| risk[j] - 2.0 * r0 * bank.k[j]);
+        let mut l = Learner {
+            hist: [z; 6],
+            filled: 1,
+            prior: r0,
+            power: [r0; 2],
+            diff_n: 0,
+            y: [z; BANK],
+            sq,
+            sq_long: [0.0; BANK],
+            long_prior: 1.0,
+            risk,
+            // y holds the first sample, so the second enters with weight 1/2
+            gain: bank.k.map(|k| k.max(0.5)),
+            score_weight: 1.0,
+            best: 0,
+            block: [0.0; BLOCK],
+            in_block: 0,
+            psd: [r0; BAND],
+            floor: r0,
+            blocks: 0,
+        };
+        l.best = l.argmin_risk();
+        l
+    }
+
+    /// Forgets the measurement history (after a gap or a non-finite sample): the differences
+    /// restart, the bank keeps its state.
+    pub fn break_history(&mut self) {
+        self.filled = 0;
+        self.in_block = 0;
+    }
+
+    /// The smoother of the best short-window score.
+    fn argmin_risk(&self) -> usize {
+        let mut best = 0;
+        for j in 1..BANK {
+            if self.risk[j] < self.risk[best] {
+                best = j;
+            }
+        }
+        best
+    }
+
+    /// Learns from measurement `z`; returns R̂ (clamped to [r_min, r_max]), or `None` while the
+    /// history is too short to form the residuals. `b` is the forgetting factor.
+    #[inline]
+    pub fn noise(
+        &mut self,
+        z: f64,
+        b: f64,
+        r_min: f64,
+        r_max: f64,
+        spectral: &SpectralConsts,
+    ) -> Option<f64> {
+        self.block[self.in_block] = z;
+        self.in_block += 1;
+        if self.in_block == BLOCK {
+            self.in_block = 0;
+            // the first blocks replace the prior (a growing mean), later ones are clipped at
+            // 3× a bin's mean (a step leaks into every bin of its block)
+            self.blocks = self.blocks.saturating_add(1);
+            let young = self.blocks <= YOUNG_BLOCKS;
+            let weight = BLOCK_WEIGHT.max(1.0 / f64::from(self.blocks));
+            for (m, p) in self.psd.iter_mut().zip(spectral.band(&self.block)) {
+                let p = if young { p } else { p.min(3.0 * *m) };
+                let next = *m + weight * (p - *m);
+                // max/min also map a NaN to the bound
+                *m = next.max(r_min).min(r_max);
+            }
+            let mut sorted = self.psd;
+            sorted.sort_unstable_by(f64::total_cmp);
+            // each bin's mean holds about M blocks' worth (a plain mean of `blocks`, then
+            // an exponential one of (2 − w)/w), so white noise scatters it by 1/√M and its
+            // quartile sits 0.674/√M low
+            let m_eff = f64::from(self.blocks).min((2.0 - BLOCK_WEIGHT) / BLOCK_WEIGHT);
+            let bias = (1.0 - Z_QUARTER / m_eff.sqrt()).max(0.25);
+            self.floor = (sorted[FLOOR_QUANTILE] / bias).max(r_min).min(r_max);
+        }
+        let h = self.hist;
+        self.hist = [z, h[0], h[1], h[2], h[3], h[4]];
+        if self.filled < 6 {
+            self.filled += 1;
+            return None;
+        }
+        let inv = 1.0 / 20f64.sqrt();
+        let d = [
+            (z - 3.0 * h[0] + 3.0 * h[1] - h[2]) * inv,
+            (z - 3.0 * h[1] + 3.0 * h[3] - h[5]) * inv,
+        ];
+        // while young, the plain mean of d² over both bands (unbiased, and settled within a
+        // few per cent by its end; a quantile tracker starting from a wrong prior wanders by
+        // tens of per cent, and the smaller of two such is biased low)
+        self.diff_n = self.diff_n.saturating_add(1);
+        if self.diff_n <= NOISE_YOUNG {
+            // the prior counts as NOISE_PRIOR samples: the first few residuals alone would
+            // set R̂ anywhere within a decade
+            let w = 1.0 / (f64::from(self.diff_n) + NOISE_PRIOR);
+            for (mean, d) in self.power.iter_mut().zip(d) {
+                let m = *mean + w * (d * d - *mean);
+                // max/min also map a NaN to the bound
+                *mean = m.max(r_min).min(r_max);
+            }
+            let mean = 0.5 * (self.power[0] + self.power[1]);
+            return Some(self.combine(mean));
+        }
+        // the median of d² (0.4549 σ² for white noise) by a multiplicative quantile tracker:
+        // a tenth of the samples hit by heel strikes or impacts move it by a tenth of a
+        // quantile, where they would double a mean
+        // larger steps while young, to reach the level fast from a wrong prior
+        let step = (1.0 - b)
+            .max(MEDIAN_STEP_MIN)
+            .max((4.0 * self.score_weight).min(0.1));
+        for (power, d) in self.power.iter_mut().zip(d) {
+            let above = d * d * CHI2_1_MEDIAN_INV > *power;
+            let p = *power * if above { 1.0 + step } else { 1.0 - step };
+            // max/min also map a NaN to the bound
+            *power = p.max(r_min).min(r_max);
+        }
+        Some(self.combine(self.power[0].min(self.power[1])))
+    }
+
+    /// R̂ from the differences' estimate `diff` and the spectral floor: before the first
+    /// block, `diff` but at most the prior (a vibration would pass for noise, and α must
+    /// still see a motion); while the floor is young, the floor alone (the smaller of two
+    /// noisy estimates is biased low); then the smaller of the two.
+    #[inline]
+    fn combine(&self, diff: f64) -> f64 {
+        match self.blocks {
+            0 => diff.min(self.prior),
+            b if b <= YOUNG_BLOCKS => self.floor,
+            _ => diff.min(self.floor),
+        }
+    }
+
+    /// Runs the bank on measurement `z` with noise `r`; returns the gain the chosen smoother
+    /// applied to `z` (while it is young, a growing mean's 1/n rather than its K_j).
+    #[inline]
+    pub fn bank(&mut self, z: f64, r: f64, c: &BankConsts) -> f64 {
+        let young = self.score_weight;
+        self.score_weight = young / (1.0 + young);
+        // while young, the short window weighs its last n/4 samples or so, not all n: a step at
+        // the start would otherwise count against the long smoothers for the whole window
+        let w_short = c.w_short.max((YOUNG_RECENCY * young).min(1.0));
+        let w_long = c.w_long;
+        self.long_prior *= 1.0 - w_long;
+        let mut best_short = f64::INFINITY;
+        let mut long = [0.0; BANK];
+        let used = self.gain;
+        for j in 0..BANK {
+            let u = z - self.y[j];
+            let k = used[j];
+            self.y[j] += k * u;
+            let e2 = (1.0 - k) * u * ((1.0 - k) * u);
+            self.sq[j] += w_short * (e2 - self.sq[j]);
+            self.sq_long[j] += w_long * (e2 - self.sq_long[j]);
+            // the score with today's R̂: an R̂ that was still settling does not linger in
+            // the windows
+            self.risk[j] = self.sq[j] + 2.0 * r * k;
+            let prior = self.long_prior;
+            long[j] = self.sq_long[j] + r * (prior * c.white[j] + 2.0 * (1.0 - prior) * k);
+            best_short = best_short.min(self.risk[j]);
+            self.gain[j] = (k / (1.0 + k)).max(c.k[j]);
+        }
+        // among the smoothers the short window admits, the best long-window score; a tie
+        // (young smoothers are still the same growing mean) goes to the longer one. While
+        // the short window holds few samples its scores are noisy (a standard error of about
+        // R̂/√n between the raw and a long smoother), so the margin starts wider.
+        let admit = best_short + (c.margin + YOUNG_MARGIN * young.sqrt()) * r;
+        let mut best = 0;
+        let mut best_long = f64::INFINITY;
+        for (j, (&short, &long)) in self.risk.iter().zip(&long).enumerate() {
+            if short <= admit && long <= best_long {
+                best = j;
+                best_long = long;
+            }
+        }
+        // while R̂ is still settling from its prior, the scores compare against a wrong R̂
+        // (the raw smoother's score is 2·R̂): hold the longest smoother, the filter's own
+        // growing mean, and let α follow a motion
+        if young > WARM_WEIGHT {
+            best = BANK - 1;
+        }
+        self.best = best;
+        used[best]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+    use rand_distr::StandardNormal;
+
+    #[test]
+    fn noise_estimate_is_not_fooled_by_smooth_motion() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let sigma = 0.01;
+        let bank = BankConsts::new(100.0, 1.0, 8.0, 0.01);
+        let mut l = Learner::start(0.0, 1e-6, &bank);
+        let spectral = SpectralConsts::new();
+        let mut r = 0.0;
+        for k in 0..20_000 {
+            let t = k as f64 / 100.0;
+            // 1 rad/s at 0.5 Hz plus a ramp: a motion 100× the noise
+            let z = (2.0 * std::f64::consts::PI * 0.5 * t).sin()
+                + 0.1 * t
+                + sigma * rng.sample::<f64, _>(StandardNormal);
+            if let Some(v) = l.noise(z, 0.999, 1e-12, 1.0, &spectral) {
+                r = v;
+            }
+        }
+        assert!(
+            (r.sqrt() / sigma - 1.0).abs() < 0.1,
+            "σ̂ {} vs {sigma}",
+            r.sqrt()
+        );
+        assert!(
+            (l.floor.sqrt() / sigma - 1.0).abs() < 0.1,
+            "floor {}",
+            l.floor.sqrt()
+        );
+    }
+
+    #[test]
+    fn spectral_floor_ignores_a_vibration_line_the_differences_take_for_noise() {
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let sigma = 0.01;
+        let bank = BankConsts::new(400.0, 1.0, 8.0, 0.01);
+        let spectral = SpectralConsts::new();
+        let mut l = Learner::start(0.0, sigma * sigma, &bank);
+        let mut r = 0.0;
+        for k in 0..40_000 {
+            let t = k as f64 / 400.0;
+            // a 95 Hz rotor line 10× the noise, near f_s/4 where both differences pass it
+            let z = 0.1 * (2.0 * std::f64::consts::PI * 95.0 * t).sin()
+                + sigma * rng.sample::<f64, _>(StandardNormal);
+            if let Some(v) = l.noise(z, 0.999, 1e-12, 1.0, &spectral) {
+                r = v;
+            }
+        }
+        assert!(l.power[0] > 4.0 * sigma * sigma, "differences see the line");
+        assert!(
+            (r.sqrt() / sigma - 1.0).abs() < 0.15,
+            "σ̂ {} vs {sigma}",
+            r.sqrt()
+        );
+    }
+}
