@@ -7,14 +7,17 @@
 //! `sensor_msgs/msg/Imu` (raw and filtered), `MagneticField` and `Temperature` on rmw_zenoh's
 //! key expressions with its attachments and liveliness tokens ([`ros2`]). An **import**
 //! bridge (on a far host) subscribes to those keys and publishes the samples unchanged into
-//! its own iceoryx2 instance ([`import`]).
+//! its own iceoryx2 instance ([`import`]). [`view`] serves the same topics to Foxglove over
+//! its WebSocket protocol (`mti view`, or an export bridge with `[view] enabled`).
 
+pub mod app;
 pub mod bench;
 pub mod config;
 pub mod export;
 pub mod import;
 pub mod ros2;
 pub mod session;
+pub mod view;
 pub mod wire;
 
 use mti_recording::ImuCovariance;
@@ -42,6 +45,33 @@ pub enum BridgeError {
     /// The zenoh session could not be opened.
     #[error(transparent)]
     Session(#[from] session::SessionError),
+    /// The Foxglove WebSocket server could not start.
+    #[error("Foxglove WebSocket server on {host}:{port}: {source}")]
+    Foxglove {
+        /// The address it was to listen on.
+        host: String,
+        /// The port.
+        port: u16,
+        /// The SDK's error.
+        source: foxglove::FoxgloveError,
+    },
+    /// A Foxglove channel could not be declared.
+    #[error("Foxglove channel `{topic}`: {source}")]
+    FoxgloveChannel {
+        /// The topic.
+        topic: String,
+        /// The SDK's error.
+        source: foxglove::FoxgloveError,
+    },
+    /// A configuration value is wrong (the message names the file and key).
+    #[error(transparent)]
+    Config(#[from] mti_schemas::config::ConfigError),
+    /// The device name is not one.
+    #[error(transparent)]
+    Device(#[from] mti_schemas::names::InvalidDeviceName),
+    /// The Foxglove server's thread panicked.
+    #[error("the Foxglove server's thread panicked")]
+    ViewPanicked,
     /// A file could not be written.
     #[error("{path}: {source}")]
     Io {

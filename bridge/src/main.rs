@@ -2,22 +2,20 @@
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use mti_bridge::config::{BridgeConfig, Role};
+use mti_bridge::app::Settings;
+use mti_bridge::config::Role;
 use mti_config::ConfigFile;
-use mti_driver::config::DriverConfig;
-use mti_schemas::config::{ClientConfig, TransportConfig};
-use mti_schemas::names::validate_device;
-use mti_transport::iceoryx_config;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Carries a device's raw, filtered and device-information topics between the local iceoryx2
-/// instance and zenoh: `export` (to zenoh, also as ROS 2 topics) or `import` (from zenoh).
+/// instance and zenoh: `export` (to zenoh, also as ROS 2 topics) or `import` (from zenoh);
+/// with `[view] enabled` it also serves them to Foxglove.
 #[derive(Debug, Parser)]
 #[command(name = "mti-bridge", version, about)]
 struct Cli {
-    /// The configuration file (TOML; sections [bridge], [transport], [client], [driver]).
+    /// The configuration file (TOML; sections [bridge], [view], [transport], [client], [driver]).
     #[arg(long)]
     config: Option<PathBuf>,
     /// Device name: the topics are mti/<device>/raw, …/filtered and …/device.
@@ -77,80 +75,38 @@ fn main() -> std::process::ExitCode {
 }
 
 fn run(cli: Cli) -> Result<()> {
-    let file = ConfigFile::load(cli.config.as_deref())?;
-    let mut bridge: BridgeConfig = file.section("bridge")?;
-    let transport: TransportConfig = file.section("transport")?;
-    let client: ClientConfig = file.section("client")?;
-    let driver: DriverConfig = file.section("driver")?;
-    iceoryx_config(&transport).with_context(|| format!("config {}", file.origin()))?;
-    client.validate(&file.origin())?;
+    let mut s = Settings::load(&ConfigFile::load(cli.config.as_deref())?)?;
     if let Some(role) = cli.role {
-        bridge.role = role;
+        s.bridge.role = role;
     }
     if !cli.connect.is_empty() {
-        bridge.connect = cli.connect.clone();
+        s.bridge.connect = cli.connect;
     }
     if !cli.listen.is_empty() {
-        bridge.listen = cli.listen.clone();
+        s.bridge.listen = cli.listen;
     }
-    bridge.validate(&file.origin())?;
-    validate_device(&cli.device)?;
-
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
-            .context("installing the Ctrl-C / SIGTERM handler")?;
-    }
+    s.validate()?;
     if let Some(Command::BenchZenoh {
         role,
         count,
         rate,
         out,
-    }) = &cli.command
+    }) = cli.command
     {
-        mti_schemas::config::check_range("command line", "--rate", *rate, 1.0, 100_000.0)?;
+        mti_schemas::config::check_range("command line", "--rate", rate, 1.0, 100_000.0)?;
         return match role {
-            BenchRole::Pub => Ok(mti_bridge::bench::publish(&bridge, *rate, *count)?),
+            BenchRole::Pub => Ok(mti_bridge::bench::publish(&s.bridge, rate, count)?),
             BenchRole::Sub => {
-                let out = out.as_deref().context("bench-zenoh sub needs --out FILE")?;
-                mti_bridge::bench::subscribe(&bridge, *count, out)?;
+                let out = out.context("bench-zenoh sub needs --out FILE")?;
+                mti_bridge::bench::subscribe(&s.bridge, count, &out)?;
                 Ok(())
             }
         };
     }
-    let session = mti_bridge::session::open(&bridge)?;
-    tracing::info!(zid = %session.zid(), role = ?bridge.role, listen = ?bridge.listen, connect = ?bridge.connect, "zenoh session open");
-    match bridge.role {
-        Role::Export => {
-            let v = mti_bridge::variances(&driver, bridge.mag_tesla_per_unit);
-            let c = mti_bridge::export::run(
-                &session,
-                &bridge,
-                &cli.device,
-                &transport,
-                &client,
-                v,
-                &stop,
-            )?;
-            tracing::info!(
-                raw = c.raw,
-                filtered = c.filtered,
-                device = c.device,
-                ros2 = c.ros2,
-                "stopped"
-            );
-        }
-        Role::Import => {
-            let c = mti_bridge::import::run(&session, &bridge, &cli.device, &transport, &stop)?;
-            tracing::info!(
-                raw = c.raw,
-                filtered = c.filtered,
-                device = c.device,
-                refused = c.refused,
-                "stopped"
-            );
-        }
-    }
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
+        .context("installing the Ctrl-C / SIGTERM handler")?;
+    mti_bridge::app::run(&s, &cli.device, &stop)?;
     Ok(())
 }

@@ -37,6 +37,8 @@ enum Command {
     Doctor(cmd::doctor::DoctorArgs),
     /// Allan deviation of a static recording: noise terms per axis, plot, filter config.
     Allan(cmd::allan::AllanArgs),
+    /// Serve the live topics to Foxglove (its WebSocket protocol) until Ctrl-C.
+    View(cmd::view::ViewArgs),
     /// Measure latency, throughput, CPU and per-stage costs, each beside a baseline.
     Bench(bench::BenchArgs),
     /// Run the serial pipeline for a long time with faults; report loss, restarts, latency, memory.
@@ -60,6 +62,7 @@ fn main() -> std::process::ExitCode {
         Command::Record(a) => cmd::record::run(&cli.common, a),
         Command::Allan(a) => cmd::allan::run(&cli.common, a),
         Command::Doctor(a) => cmd::doctor::run(&cli.common, a),
+        Command::View(a) => cmd::view::run(&cli.common, a),
         Command::Bench(a) => bench::run(&cli.common, a),
         Command::Soak(a) => soak::run(&cli.common, a),
         Command::BenchRole(a) => bench::roles::run(&cli.common, a),

@@ -11,7 +11,7 @@ use serde::de::DeserializeOwned;
 use std::path::{Path, PathBuf};
 
 /// The sections a configuration file may have.
-pub const SECTIONS: [&str; 5] = ["driver", "filter", "client", "transport", "bridge"];
+pub const SECTIONS: [&str; 6] = ["driver", "filter", "client", "transport", "bridge", "view"];
 
 /// A loaded configuration file (or none: every section then takes its defaults).
 #[derive(Debug, Clone, Default)]

@@ -10,6 +10,42 @@ use serde::Serialize;
 /// The encapsulation header of little-endian plain CDR.
 const CDR_LE: [u8; 4] = [0x00, 0x01, 0x00, 0x00];
 
+/// `std_msgs/Header` and `builtin_interfaces/Time` as dependencies in a `ros2msg` schema.
+macro_rules! header_deps {
+    () => {
+        "================================================================================\n\
+MSG: std_msgs/Header\n\
+builtin_interfaces/Time stamp\n\
+string frame_id\n\
+================================================================================\n\
+MSG: builtin_interfaces/Time\n\
+int32 sec\n\
+uint32 nanosec\n"
+    };
+}
+
+/// `sensor_msgs/msg/MagneticField` with its dependencies, in the `ros2msg` schema encoding
+/// (as rosbag2 and Foxglove take it).
+pub const MAGNETIC_FIELD_MSG: &str = concat!(
+    "std_msgs/Header header\n\
+geometry_msgs/Vector3 magnetic_field\n\
+float64[9] magnetic_field_covariance\n",
+    header_deps!(),
+    "================================================================================\n\
+MSG: geometry_msgs/Vector3\n\
+float64 x\n\
+float64 y\n\
+float64 z\n"
+);
+
+/// `sensor_msgs/msg/Temperature` with its dependencies, in the `ros2msg` schema encoding.
+pub const TEMPERATURE_MSG: &str = concat!(
+    "std_msgs/Header header\n\
+float64 temperature\n\
+float64 variance\n",
+    header_deps!()
+);
+
 /// Variances of the messages' covariance diagonals, from the device's noise figures.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Variances {

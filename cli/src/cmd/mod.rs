@@ -7,3 +7,4 @@ pub mod eval;
 pub mod hz;
 pub mod record;
 pub mod up;
+pub mod view;

@@ -158,6 +158,8 @@ pub fn run(common: &Common, args: UpArgs) -> Result<()> {
     let _transport: TransportConfig = file.section("transport")?;
     let bridge: mti_bridge::config::BridgeConfig = file.section("bridge")?;
     bridge.validate(&origin)?;
+    let view: mti_bridge::view::ViewConfig = file.section("view")?;
+    view.validate(&origin)?;
     driver.validate(&origin)?;
     filter.validate(&origin)?;
     client.validate(&origin)?;
