@@ -67,25 +67,6 @@ pub enum Summary {
     Import(crate::import::ImportCounts),
 }
 
-/// Serves Foxglove for `device` until `stop` is set (`mti view`, or beside a bridge).
-pub fn view(
-    s: &Settings,
-    device: &str,
-    stop: &AtomicBool,
-    on_listening: impl FnOnce(u16),
-) -> Result<view::ViewCounts, BridgeError> {
-    view::run(
-        &s.view,
-        &s.bridge,
-        device,
-        &s.transport,
-        &s.client,
-        s.variances(),
-        stop,
-        on_listening,
-    )
-}
-
 /// Runs the bridge for `device` in `[bridge] role` until `stop` is set; with `[view]
 /// enabled` the Foxglove server runs beside it on its own thread, and the failure of either
 /// stops both.
@@ -94,7 +75,7 @@ pub fn run(s: &Settings, device: &str, stop: &AtomicBool) -> Result<Summary, Bri
     std::thread::scope(|scope| {
         let viewer = s.view.enabled.then(|| {
             scope.spawn(|| {
-                let r = view(s, device, stop, |_| ());
+                let r = view::run(s, device, stop, |_| ());
                 if r.is_err() {
                     stop.store(true, Ordering::Relaxed);
                 }

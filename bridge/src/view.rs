@@ -13,6 +13,7 @@
 //! instant, as in recordings), so that Foxglove's timeline shows when the IMU measured.
 
 use crate::BridgeError;
+use crate::app::Settings;
 use crate::config::BridgeConfig;
 use crate::ros2::messages::{self, Variances};
 use crate::wire::DeviceInfoWire;
@@ -20,7 +21,7 @@ use foxglove::{Context, PartialMetadata, RawChannel, Schema, WebSocketServerHand
 use mti_client::Client;
 use mti_recording::{FILTERED_SCHEMA, IMU_MSG, RAW_SCHEMA};
 use mti_schemas::RawImuSample;
-use mti_schemas::config::{ClientConfig, ConfigError, TransportConfig};
+use mti_schemas::config::ConfigError;
 use mti_schemas::names::mcap_topic;
 use mti_schemas::time::{monotonic_ns, wall_ns};
 use serde::{Deserialize, Serialize};
@@ -206,26 +207,23 @@ pub fn serve(ctx: &Arc<Context>, view: &ViewConfig) -> Result<WebSocketServerHan
         })
 }
 
-/// Serves `device`'s topics of the iceoryx2 instance `transport` to Foxglove until `stop`
-/// is set. `on_listening` is told the port the server listens on.
-#[allow(clippy::too_many_arguments)]
+/// Serves `device`'s topics of the iceoryx2 instance `[transport]` to Foxglove as `[view]`
+/// says (ROS 2 names and covariances from `[bridge]` and `[driver]`) until `stop` is set.
+/// `on_listening` is told the port the server listens on.
 pub fn run(
-    view: &ViewConfig,
-    b: &BridgeConfig,
+    settings: &Settings,
     device: &str,
-    transport: &TransportConfig,
-    client_config: &ClientConfig,
-    variances: Variances,
     stop: &AtomicBool,
     on_listening: impl FnOnce(u16),
 ) -> Result<ViewCounts, BridgeError> {
-    let client = Client::with_config(device, transport, client_config)?;
+    let (view, b) = (&settings.view, &settings.bridge);
+    let client = Client::with_config(device, &settings.transport, &settings.client)?;
     let mut raw = client.subscribe_raw()?;
     let mut filtered = client.subscribe_filtered()?;
     let device_info = client.subscribe_device_info()?;
 
     let ctx = Context::new();
-    let channels = Channels::declare(&ctx, view, b, device, variances)?;
+    let channels = Channels::declare(&ctx, view, b, device, settings.variances())?;
     let server = serve(&ctx, view)?;
     let port = server.port();
     tracing::info!(url = %format!("ws://{}:{port}", view.host), device, ros2 = view.ros2, "Foxglove WebSocket server");

@@ -36,7 +36,7 @@ pub fn run(common: &Common, args: ViewArgs) -> Result<()> {
     mti_schemas::names::validate_device(&common.device)?;
     let stop = stop_flag()?;
     let host = s.view.host.clone();
-    let c = mti_bridge::app::view(&s, &common.device, &stop, |port| {
+    let c = mti_bridge::view::run(&s, &common.device, &stop, |port| {
         eprintln!("Foxglove: open a connection to ws://{host}:{port} (Ctrl-C stops)");
     })?;
     eprintln!(
