@@ -87,7 +87,8 @@ impl ViewConfig {
     }
 }
 
-/// What a view run sent to its channels (whether or not a client had subscribed).
+/// What a view run sent: messages on channels a client had subscribed to (nothing is
+/// encoded for a channel without one).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct ViewCounts {
     /// Raw samples.
@@ -236,7 +237,9 @@ pub fn run(
     let mut cdr = Vec::with_capacity(512);
     while !stop.load(Ordering::Relaxed) {
         mti_client::wait_any(&[&raw, &filtered], Duration::from_millis(50))?;
-        if let Some(info) = device_info.latest()? {
+        if let Some(info) = device_info.latest()?
+            && channels.device.has_sinks()
+        {
             match DeviceInfoWire::from_sample(&info) {
                 Ok(w) => {
                     json.clear();
@@ -251,11 +254,7 @@ pub fn run(
         for s in raw.drain() {
             let s = s?;
             let wall = to_wall(s.stamp_ns);
-            json.clear();
-            // plain numeric structs always serialize (non-finite values as null)
-            let _ = serde_json::to_writer(&mut json, &*s);
-            channels.raw.log_with_meta(&json, at(wall));
-            counts.raw += 1;
+            counts.raw += log_json(&channels.raw, &*s, wall, &mut json);
             if let Some(r) = &channels.ros {
                 counts.ros2 += ros_raw(r, &s, wall, &mut cdr);
             }
@@ -263,11 +262,10 @@ pub fn run(
         for s in filtered.drain() {
             let s = s?;
             let wall = to_wall(s.stamp_ns);
-            json.clear();
-            let _ = serde_json::to_writer(&mut json, &*s);
-            channels.filtered.log_with_meta(&json, at(wall));
-            counts.filtered += 1;
-            if let Some(r) = &channels.ros {
+            counts.filtered += log_json(&channels.filtered, &*s, wall, &mut json);
+            if let Some(r) = &channels.ros
+                && r.imu_filtered.has_sinks()
+            {
                 messages::imu_from_filtered(&s, wall, &r.frame_id, &r.variances, &mut cdr);
                 r.imu_filtered.log_with_meta(&cdr, at(wall));
                 counts.ros2 += 1;
@@ -286,19 +284,35 @@ pub fn run(
     Ok(counts)
 }
 
-/// A raw sample as `Imu`, and as `MagneticField` and `Temperature` where it holds them;
-/// returns the messages sent.
+/// `value` as JSON on `channel` at `wall` if a client subscribed to it; returns the messages
+/// sent (0 or 1).
+fn log_json<T: Serialize>(channel: &RawChannel, value: &T, wall: u64, json: &mut Vec<u8>) -> u64 {
+    if !channel.has_sinks() {
+        return 0;
+    }
+    json.clear();
+    // plain numeric structs always serialize (non-finite values as null)
+    let _ = serde_json::to_writer(&mut *json, value);
+    channel.log_with_meta(json, at(wall));
+    1
+}
+
+/// A raw sample as `Imu`, and as `MagneticField` and `Temperature` where it holds them, on
+/// the channels a client subscribed to; returns the messages sent.
 fn ros_raw(r: &RosChannels, s: &RawImuSample, wall: u64, cdr: &mut Vec<u8>) -> u64 {
     use mti_schemas::flags::present;
-    messages::imu_from_raw(s, wall, &r.frame_id, &r.variances, cdr);
-    r.imu_raw.log_with_meta(cdr, at(wall));
-    let mut sent = 1;
-    if s.present & present::MAG != 0 {
+    let mut sent = 0;
+    if r.imu_raw.has_sinks() {
+        messages::imu_from_raw(s, wall, &r.frame_id, &r.variances, cdr);
+        r.imu_raw.log_with_meta(cdr, at(wall));
+        sent += 1;
+    }
+    if s.present & present::MAG != 0 && r.mag.has_sinks() {
         messages::magnetic_field(s, wall, &r.frame_id, r.tesla_per_unit, &r.variances, cdr);
         r.mag.log_with_meta(cdr, at(wall));
         sent += 1;
     }
-    if s.present & present::TEMPERATURE != 0 {
+    if s.present & present::TEMPERATURE != 0 && r.temperature.has_sinks() {
         messages::temperature(s, wall, &r.frame_id, &r.variances, cdr);
         r.temperature.log_with_meta(cdr, at(wall));
         sent += 1;
