@@ -210,8 +210,6 @@ pub(crate) struct Learner {
     /// The weight the long window still gives its prior (1 at the start, decaying by the
     /// window's weight per sample).
     long_prior: f64,
-    /// Their current gains: a growing mean (g ← g/(1 + g), 1/n) until it reaches K_j.
-    gain: [f64; BANK],
     /// The scores' weight of the newest sample while they are younger than their window
     /// (1/n, by the same recursion).
     score_weight: f64,
@@ -244,8 +242,6 @@ impl Learner {
             sq_long: [0.0; BANK],
             long_prior: 1.0,
             risk,
-            // y holds the first sample, so the second enters with weight 1/2
-            gain: bank.k.map(|k| k.max(0.5)),
             score_weight: 1.0,
             best: 0,
             block: [0.0; BLOCK],
@@ -373,28 +369,38 @@ impl Learner {
     pub fn bank(&mut self, z: f64, r: f64, c: &BankConsts) -> f64 {
         let young = self.score_weight;
         self.score_weight = young / (1.0 + young);
-        // while young, the short window weighs its last n/4 samples or so, not all n: a step at
+        // every smoother starts as the same growing mean (gain 1/n, the first sample
+        // counting as one) until its gain reaches K_j
+        let growing = self.score_weight;
+        // while young, the short window weighs its last n/2 samples or so, not all n: a step at
         // the start would otherwise count against the long smoothers for the whole window
         let w_short = c.w_short.max((YOUNG_RECENCY * young).min(1.0));
         let w_long = c.w_long;
         self.long_prior *= 1.0 - w_long;
-        let mut best_short = f64::INFINITY;
+        let prior = self.long_prior;
         let mut long = [0.0; BANK];
-        let used = self.gain;
+        let mut used = [0.0; BANK];
+        let (two_r, prior_r, young_r) = (2.0 * r, prior * r, 2.0 * (1.0 - prior) * r);
+        // plain arithmetic and selects only, so that the loop vectorises
         for j in 0..BANK {
+            let k = if c.k[j] > growing { c.k[j] } else { growing };
+            used[j] = k;
             let u = z - self.y[j];
-            let k = used[j];
             self.y[j] += k * u;
-            let e2 = (1.0 - k) * u * ((1.0 - k) * u);
+            let e = (1.0 - k) * u;
+            let e2 = e * e;
             self.sq[j] += w_short * (e2 - self.sq[j]);
             self.sq_long[j] += w_long * (e2 - self.sq_long[j]);
             // the score with today's R̂: an R̂ that was still settling does not linger in
             // the windows
-            self.risk[j] = self.sq[j] + 2.0 * r * k;
-            let prior = self.long_prior;
-            long[j] = self.sq_long[j] + r * (prior * c.white[j] + 2.0 * (1.0 - prior) * k);
-            best_short = best_short.min(self.risk[j]);
-            self.gain[j] = (k / (1.0 + k)).max(c.k[j]);
+            self.risk[j] = self.sq[j] + two_r * k;
+            long[j] = self.sq_long[j] + prior_r * c.white[j] + young_r * k;
+        }
+        let mut best_short = self.risk[0];
+        for &risk in &self.risk[1..] {
+            if risk < best_short {
+                best_short = risk;
+            }
         }
         // among the smoothers the short window admits, the best long-window score; a tie
         // (young smoothers are still the same growing mean) goes to the longer one. While
