@@ -151,6 +151,10 @@ struct EmulateArgs {
     /// the faults that hit it, see `mti_driver::emulator`).
     #[arg(long)]
     log_sent: Option<PathBuf>,
+    /// Write what the emulator did (frames, faults, unplugs, replugs, resets, lateness) to
+    /// this file as one JSON object when it stops (see `mti_driver::emulator::EmulatorStats`).
+    #[arg(long)]
+    summary: Option<PathBuf>,
     /// Ignore this many GoToConfig while measuring (exercises the driver's Reset fallback).
     #[arg(long, default_value_t = 0)]
     ignore_goto_config: u32,
@@ -303,6 +307,8 @@ fn emulate(cli: &Cli, a: &EmulateArgs) -> Result<()> {
         garbage_bytes = stats.garbage_bytes,
         split = stats.split,
         unplugs = stats.unplugs,
+        replugs = stats.replugs,
+        resets = stats.resets,
         redraws = stats.redraws,
         unsettled = stats.unsettled,
         withdrawn = stats.withdrawn,
@@ -316,6 +322,9 @@ fn emulate(cli: &Cli, a: &EmulateArgs) -> Result<()> {
         late_max_us = stats.lateness.max_ns / 1_000,
         "emulator stopped"
     );
+    if let Some(path) = &a.summary {
+        mti_driver::emulator::write_summary(path, &stats)?;
+    }
     Ok(())
 }
 

@@ -2,7 +2,8 @@
 //! pseudo-terminal, the serial driver (`mti-driver --source serial`) on its slave, and a
 //! client of `mti/imu0/raw` in the test process; the emulator's `--log-sent` record of every
 //! frame it produced ([`Sent`]), the driver's counters from `mti/imu0/stats`, and the
-//! counters the emulator logs.
+//! emulator's summary (`--summary`, [`EmulatorStats`]). No log text is read for a value: the
+//! logs are kept for the messages of failed assertions only.
 
 use crate::{Instance, Proc};
 use anyhow::{Context, Result, ensure};
@@ -14,6 +15,8 @@ use std::time::{Duration, Instant};
 /// How long the emulator may take to create its pty link, and a stopped process to exit.
 const START_STOP_TIMEOUT: Duration = Duration::from_secs(5);
 
+/// What the emulator did (its `--summary` file): the emulator's own type.
+pub use mti_driver::emulator::EmulatorStats;
 /// One frame the emulator produced (a line of its `--log-sent` file), with the frame's fate:
 /// the emulator's own type.
 pub use mti_driver::emulator::SentFrame as Sent;
@@ -87,9 +90,11 @@ pub struct Run {
     pub samples: Vec<RawImuSample>,
     /// Every frame the emulator produced, in order (its `--log-sent`).
     pub sent: Vec<Sent>,
-    /// The driver's stdout and stderr.
+    /// What the emulator did, from its `--summary` file (written as it stopped).
+    pub emulator: EmulatorStats,
+    /// The driver's stdout and stderr (for the messages of failed assertions).
     pub driver_log: String,
-    /// The emulator's stdout and stderr.
+    /// The emulator's stdout and stderr (for the messages of failed assertions).
     pub emulator_log: String,
     /// The last device information the driver published on `mti/imu0/device`, as a map.
     pub device_info: Option<std::collections::BTreeMap<String, String>>,
@@ -103,8 +108,17 @@ pub struct Run {
 pub fn run(setup: &Setup) -> Result<Run> {
     let inst = Instance::new("")?;
     let sent = inst.dir().join("sent.jsonl");
+    let summary = inst.dir().join("emulator.json");
     let (sent_s, seed_s) = (sent.display().to_string(), setup.seed.to_string());
-    let mut args = vec!["--log-sent", &sent_s, "--seed", &seed_s];
+    let summary_s = summary.display().to_string();
+    let mut args = vec![
+        "--log-sent",
+        &sent_s,
+        "--summary",
+        &summary_s,
+        "--seed",
+        &seed_s,
+    ];
     args.extend_from_slice(setup.emulator);
     let (mut emulator, link) = spawn_emulator(&inst, &args)?;
     let client = inst.client()?;
@@ -161,50 +175,10 @@ pub fn run(setup: &Setup) -> Result<Run> {
     Ok(Run {
         samples,
         sent: read_sent(&sent)?,
+        emulator: mti_driver::emulator::read_summary(&summary)?,
         driver_log: drv.log_text(),
         emulator_log: emulator.log_text(),
         device_info,
         stats,
     })
-}
-
-/// The number right after `pat` in `line`, if digits follow it.
-fn number_after(line: &str, pat: &str) -> Option<u64> {
-    let rest = line.get(line.find(pat)? + pat.len()..)?;
-    rest.split(|c: char| !c.is_ascii_digit())
-        .next()?
-        .parse()
-        .ok()
-}
-
-/// The number after ` key=` in the last line of `log` that holds `marker`; an error if there
-/// is no such line, or it has no such number. Only for the emulator's final counts, which it
-/// has no service for yet; the driver's are on `mti/imu0/stats` ([`Run::stats`]).
-pub fn count_in(log: &str, marker: &str, key: &str) -> Result<u64> {
-    let line = log
-        .lines()
-        .rev()
-        .find(|l| l.contains(marker))
-        .with_context(|| format!("no `{marker}` line in:\n{log}"))?;
-    let pat = format!(" {key}=");
-    ensure!(line.contains(&pat), "no {key} in: {line}");
-    number_after(line, &pat).with_context(|| format!("{key} is not a number in: {line}"))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn counters_are_read_from_the_right_line() -> Result<()> {
-        let log = "stats lost_frames=3 bad_checksums=1\n\
-                   serial source stopped lost_frames=7 reconnects=2\n\
-                   late lost_frames=x\n";
-        assert_eq!(count_in(log, "serial source stopped", "reconnects")?, 2);
-        assert!(count_in(log, "serial source stopped", "bad_checksums").is_err());
-        assert_eq!(count_in(log, "stats", "bad_checksums")?, 1);
-        assert!(count_in(log, "late", "lost_frames").is_err());
-        assert!(count_in(log, "no such line", "lost_frames").is_err());
-        Ok(())
-    }
 }

@@ -166,7 +166,7 @@ fn no_loss_and_stamps(rate: u32, burst_ms: u32, settle_s: f64, limit_ns: f64) ->
             Some(x.recv_ns as f64 - t.t_ns as f64)
         })
         .collect();
-    let late = |key| serial::count_in(&r.emulator_log, "emulator stopped", key);
+    let late = r.emulator.lateness;
     eprintln!(
         "{rate} Hz, {burst_ms} ms bursts: {} samples, {} measured over {measured_s:.0} s after {settle_s:.0} s: \
          |stamp − truth| p50 {:.1} µs p99 {:.1} µs max {:.1} µs; arrival delay p50 {:.0} µs max {:.0} µs; \
@@ -178,9 +178,9 @@ fn no_loss_and_stamps(rate: u32, burst_ms: u32, settle_s: f64, limit_ns: f64) ->
         max / 1e3,
         percentile(delay.clone(), 0.5) / 1e3,
         percentile(delay, 1.0) / 1e3,
-        late("late_p50_us")?,
-        late("late_p99_us")?,
-        late("late_max_us")?
+        late.p50_ns / 1_000,
+        late.p99_ns / 1_000,
+        late.max_ns / 1_000
     );
     assert!(p99 < limit_ns, "p99 stamp error {p99} ns at {rate} Hz");
     Ok(())
@@ -356,8 +356,8 @@ fn an_unplugged_device_is_reopened_and_the_gap_is_counted() -> Result<()> {
          publishing again {reconnect_s:.3} s after the device returned"
     );
     assert!(reconnect_s < 2.0, "took {reconnect_s} s");
-    assert!(r.driver_log.contains("reconnected"));
-    assert!(r.emulator_log.contains("plugged in again"));
+    assert!(r.stats.reconnects >= 1, "{:?}", r.stats);
+    assert!(r.emulator.replugs >= 1, "{:?}", r.emulator);
     Ok(())
 }
 
@@ -383,8 +383,10 @@ fn the_driver_probes_the_baud_rate_and_resets_a_device_that_ignores_go_to_config
         5.0,
     )?;
     assert!(r.samples.len() > 100, "{}", r.driver_log);
-    assert!(r.driver_log.contains("resetting it"), "{}", r.driver_log);
-    assert!(r.driver_log.contains("baud=460800"), "{}", r.driver_log);
-    assert!(r.emulator_log.contains("reset"));
+    // the device rebooted on the driver's Reset (its GoToConfig were ignored), and the
+    // driver found it at 460800 Bd
+    assert!(r.emulator.resets >= 1, "{:?}\n{}", r.emulator, r.driver_log);
+    let baud = r.device_info.as_ref().and_then(|m| m.get("baud"));
+    assert_eq!(baud.map(String::as_str), Some("460800"), "{}", r.driver_log);
     Ok(())
 }

@@ -17,7 +17,7 @@
 //! unplug/replug loop with the line faults on for 18 s. About 25 s each, run side by side.
 
 use anyhow::{Context, Result, bail, ensure};
-use mti_tests::serial::{self, Run, Sent, count_in};
+use mti_tests::serial::{self, Run, Sent};
 use std::collections::{BTreeSet, HashMap};
 
 /// Starts the emulator (seed `seed`, `emu` options) and the driver at 921600 Bd and `rate`
@@ -69,13 +69,13 @@ fn check_matrix(r: &Run) -> Result<Matrix> {
     for (who, log) in [("driver", &r.driver_log), ("emulator", &r.emulator_log)] {
         ensure!(!log.contains("panicked"), "the {who} panicked:\n{log}");
     }
-    let unsettled = count_in(&r.emulator_log, "emulator stopped", "unsettled")?;
+    let unsettled = r.emulator.unsettled;
     ensure!(
         unsettled == 0,
         "the emulator could not keep {unsettled} faults unambiguous:\n{}",
         r.emulator_log
     );
-    let frames = count_in(&r.emulator_log, "emulator stopped", "frames")?;
+    let frames = r.emulator.frames;
     ensure!(
         frames == r.sent.len() as u64,
         "the emulator made {frames} frames, logged {}",
@@ -503,10 +503,10 @@ fn an_unplug_loop_with_line_faults_loses_only_what_the_log_explains() -> Result<
         "driver reconnects {reconnects} vs {} outages",
         outages.len()
     );
-    let unplugs_logged = r.emulator_log.matches("unplugged for_s").count();
-    ensure!(unplugs_logged >= outages.len(), "{unplugs_logged} unplugs");
+    let unplugs = r.emulator.unplugs;
+    ensure!(unplugs >= outages.len() as u64, "{unplugs} unplugs");
     ensure!(
-        !r.emulator_log.contains("did not read"),
+        r.emulator.unread_at_unplug == 0,
         "the driver left bytes unread at an unplug:\n{}",
         r.emulator_log
     );

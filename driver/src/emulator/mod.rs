@@ -68,7 +68,7 @@ use mti10::{Action, Mti10, State};
 use pty::{Link, Pty};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-pub use sent::{SentFrame, SentLogError, read_sent_log};
+pub use sent::{SentFrame, SentLogError, read_sent_log, read_summary, write_summary};
 use std::collections::VecDeque;
 use std::io::Write;
 use std::path::PathBuf;
@@ -154,8 +154,10 @@ pub enum EmulatorError {
     Encode(#[from] crate::xbus::MessageError),
 }
 
-/// What the emulator did, for its final log line.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+/// What the emulator did: its final log line, and the typed summary file (`--summary FILE`,
+/// [`sent::write_summary`]) that tests and `mti soak` read.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct EmulatorStats {
     /// MTData2 frames produced.
     pub frames: u64,
@@ -177,6 +179,10 @@ pub struct EmulatorStats {
     pub split: u64,
     /// Times the cable was pulled.
     pub unplugs: u64,
+    /// Times the cable was put back (a new pty linked at the same path).
+    pub replugs: u64,
+    /// Times the device rebooted on a Reset command from the host.
+    pub resets: u64,
     /// Fault contents drawn again (see [`faults`]).
     pub redraws: u64,
     /// Writes for which no draw met the rules of [`faults`] (should be 0).
@@ -402,6 +408,7 @@ impl Emulator {
     fn replug(&mut self) -> Result<(), EmulatorError> {
         self.open_pty()?;
         self.replugged = true;
+        self.stats.replugs += 1;
         self.listening = self.dev.state != State::Measurement;
         tracing::info!("plugged in again");
         Ok(())
@@ -449,6 +456,7 @@ impl Emulator {
                 }
                 Action::Reboot => {
                     tracing::info!("reset");
+                    self.stats.resets += 1;
                     self.reboot(now);
                 }
                 Action::StartMeasuring => self.start_measuring(now),

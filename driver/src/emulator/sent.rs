@@ -1,7 +1,10 @@
-//! The emulator's sent-frames log (`--log-sent FILE`): one [`SentFrame`] per MTData2 frame it
-//! produced, as a JSON line, with the frame's fate; [`read_sent_log`] reads it back. The one
-//! type the emulator writes and the tests and `mti soak` read.
+//! The emulator's typed files: the sent-frames log (`--log-sent FILE`), one [`SentFrame`] per
+//! MTData2 frame it produced, as a JSON line, with the frame's fate ([`read_sent_log`] reads
+//! it back); and its summary (`--summary FILE`), the [`EmulatorStats`] it ends with as one
+//! JSON object ([`write_summary`], [`read_summary`]). The types the emulator writes and the
+//! tests and `mti soak` read: nothing reads the emulator's log text.
 
+use super::EmulatorStats;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
@@ -101,6 +104,22 @@ pub enum SentLogError {
         /// The I/O error.
         source: std::io::Error,
     },
+    /// The summary could not be written.
+    #[error("writing the emulator's summary {path}: {source}")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The summary is not an [`EmulatorStats`].
+    #[error("the emulator's summary {path}: {source}")]
+    Summary {
+        /// The file.
+        path: PathBuf,
+        /// What serde said (the field at fault).
+        source: serde_json::Error,
+    },
     /// A line is not a [`SentFrame`].
     #[error("sent-frames log {path}, line {line}: {source}")]
     Line {
@@ -131,6 +150,28 @@ pub fn read_sent_log(path: &Path) -> Result<Vec<SentFrame>, SentLogError> {
         .collect()
 }
 
+/// Writes the emulator's summary: `stats` as one JSON object.
+pub fn write_summary(path: &Path, stats: &EmulatorStats) -> Result<(), SentLogError> {
+    // a struct of numbers always serializes
+    let text = serde_json::to_string_pretty(stats).unwrap_or_default();
+    std::fs::write(path, text + "\n").map_err(|source| SentLogError::Write {
+        path: path.to_owned(),
+        source,
+    })
+}
+
+/// Reads the emulator's summary (`--summary FILE`): it must be a whole [`EmulatorStats`].
+pub fn read_summary(path: &Path) -> Result<EmulatorStats, SentLogError> {
+    let text = std::fs::read_to_string(path).map_err(|source| SentLogError::Read {
+        path: path.to_owned(),
+        source,
+    })?;
+    serde_json::from_str(&text).map_err(|source| SentLogError::Summary {
+        path: path.to_owned(),
+        source,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -154,5 +195,24 @@ mod tests {
         std::fs::write(&path, format!("{line}{{\"pc\":1}}\n")).unwrap();
         let e = read_sent_log(&path).unwrap_err().to_string();
         assert!(e.contains("line 2") && e.contains("missing field"), "{e}");
+    }
+
+    #[test]
+    fn the_summary_round_trips_and_a_foreign_field_is_refused() {
+        let mut stats = EmulatorStats {
+            frames: 12,
+            unplugs: 2,
+            replugs: 2,
+            resets: 1,
+            ..EmulatorStats::default()
+        };
+        stats.lateness.p99_ns = 4000;
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("emulator.json");
+        write_summary(&path, &stats).unwrap();
+        assert_eq!(read_summary(&path).unwrap(), stats);
+        std::fs::write(&path, "{\"frames\": 1, \"extra\": 2}").unwrap();
+        let e = read_summary(&path).unwrap_err().to_string();
+        assert!(e.contains("emulator.json") && e.contains("extra"), "{e}");
     }
 }

@@ -47,7 +47,8 @@ fn bucket_ns(b: usize) -> u64 {
 }
 
 /// Lateness of the waits that reached their instant, ns.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Lateness {
     /// Waits that ended at their instant (not woken early by input).
     pub waits: u64,
