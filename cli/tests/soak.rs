@@ -95,7 +95,7 @@ fn a_short_soak_explains_every_lost_frame_and_counts_exactly() {
     assert_eq!(u(s, "restarts.filter"), 0);
     assert_eq!(u(s, "sessions"), 1);
 
-    // what was published: at 2000 Hz for 20 s less the unplug, as the driver logged it
+    // what was published: at 2000 Hz for 20 s less the unplug, as the driver counted it
     let published = u(s, "published");
     assert!(published > 15_000, "published {published}");
     assert_eq!(u(s, "driver_published"), published);

@@ -46,7 +46,8 @@ use mti_schemas::config::{ClientConfig, TransportConfig};
 use mti_schemas::names::validate_device;
 use mti_schemas::{FilteredImuSample, RawImuSample};
 use mti_transport::{
-    DeviceInfoSubscriber, Ipc, StatsSubscriber, TransportError, create_node, iceoryx_config,
+    DeviceInfoSubscriber, FilterStatsSubscriber, Ipc, StatsSubscriber, TransportError, create_node,
+    iceoryx_config,
 };
 use thiserror::Error;
 
@@ -146,6 +147,15 @@ impl Client {
         Ok(StatsSubscriber::create(
             &self.node,
             &mti_schemas::names::stats_service_name(&self.device),
+        )?)
+    }
+
+    /// Subscribes to `mti/<device>/filter_stats`, the filter service's counters (published,
+    /// sessions, missed), sent by the service as it starts and as it stops.
+    pub fn subscribe_filter_stats(&self) -> Result<FilterStatsSubscriber, ClientError> {
+        Ok(FilterStatsSubscriber::create(
+            &self.node,
+            &mti_schemas::names::filter_stats_service_name(&self.device),
         )?)
     }
 

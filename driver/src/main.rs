@@ -69,7 +69,7 @@ enum Command {
     /// List the serial ports; Xsens devices (USB vendor 0x2639) are marked.
     ListPorts,
     /// Emulate an MTi-10 on a pseudo-terminal whose slave LINK points to.
-    Emulate(EmulateArgs),
+    Emulate(Box<EmulateArgs>),
     /// Write a recording of the simulated MTi-10 as fast as the machine allows (raw, imu and
     /// truth, one session), for replays and tests; `--rate`, `--profile`, `--seed` apply.
     Simulate {

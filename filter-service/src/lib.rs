@@ -6,4 +6,5 @@ pub mod allan;
 pub mod bank;
 pub mod config;
 pub mod filters;
+pub mod run;
 pub mod service;

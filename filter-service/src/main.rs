@@ -4,7 +4,6 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use mti_config::{ClientConfig, ConfigFile, TransportConfig};
 use mti_filter::config::FilterConfig;
-use mti_filter::service::FilterService;
 use mti_schemas::Algorithm;
 use mti_schemas::names::validate_device;
 use mti_transport::{Delivery, create_node, iceoryx_config};
@@ -98,23 +97,19 @@ fn run(cli: Cli) -> Result<()> {
     }
     let config = iceoryx_config(&transport)?;
     let node = create_node(&config, "mti-filter")?;
-    let algorithm = filter.algorithm;
-    let (busy_poll, spin_before_sleep_us) = (filter.busy_poll, filter.spin_before_sleep_us);
     let delivery = if cli.lossless {
         Delivery::Lossless
     } else {
         Delivery::RealTime
     };
-    let mut service = FilterService::new(&node, &cli.device, filter, client.buffer_size, delivery)
-        .with_context(|| format!("starting the filter service for device {}", cli.device))?;
-    tracing::info!(%algorithm, device = %cli.device, busy_poll, spin_before_sleep_us, "filtering");
-    let stats = service.run(&stop)?;
-    tracing::info!(
-        published = stats.published,
-        sessions = stats.bank.sessions,
-        missed = stats.bank.missed,
-        "stopped"
-    );
+    mti_filter::run::serve(
+        &node,
+        &cli.device,
+        filter,
+        client.buffer_size,
+        delivery,
+        &stop,
+    )?;
     Ok(())
 }
 

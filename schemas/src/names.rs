@@ -73,6 +73,12 @@ pub fn stats_service_name(device: &str) -> String {
     format!("mti/{device}/stats")
 }
 
+/// The iceoryx2 service name of a filter service's counters
+/// ([`crate::stats::FilterStats`]): `mti/<device>/filter_stats`.
+pub fn filter_stats_service_name(device: &str) -> String {
+    format!("mti/{device}/filter_stats")
+}
+
 /// The MCAP topic of a device's channel: `/mti/<device>/<channel>` (`raw`, `filtered`, `imu`,
 /// `truth`).
 pub fn mcap_topic(device: &str, channel: &str) -> String {
@@ -92,6 +98,7 @@ mod tests {
         );
         assert_eq!(mcap_topic("imu0", "imu"), "/mti/imu0/imu");
         assert_eq!(stats_service_name("imu0"), "mti/imu0/stats");
+        assert_eq!(filter_stats_service_name("imu0"), "mti/imu0/filter_stats");
     }
 
     #[test]

@@ -1,6 +1,8 @@
-//! The driver's counters, published on `mti/<device>/stats`
-//! ([`crate::names::stats_service_name`]) once a second and when it stops; the latest is kept
-//! for late subscribers. Tools and tests read these instead of the driver's log.
+//! The processes' counters on latest-value services: the driver's ([`DriverStats`]) on
+//! `mti/<device>/stats` ([`crate::names::stats_service_name`]) once a second and when it
+//! stops, the filter service's ([`FilterStats`]) on `mti/<device>/filter_stats`
+//! ([`crate::names::filter_stats_service_name`]) when it starts and when it stops; the latest
+//! is kept for late subscribers. Tools and tests read these instead of the processes' logs.
 
 use iceoryx2_bb_derive_macros::ZeroCopySend;
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
@@ -42,6 +44,23 @@ pub struct DriverStats {
     /// Serial: times the device restarted (its SampleTimeFine went back).
     pub device_restarts: u64,
     /// 1 in the sample the driver sends as it stops (the final counts), else 0.
+    pub stopped: u64,
+}
+
+/// The filter service's counters since it started.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize)]
+#[type_name("mti.FilterStats.v1")]
+#[repr(C)]
+pub struct FilterStats {
+    /// When these counts were taken, `CLOCK_MONOTONIC` ns.
+    pub stamp_ns: u64,
+    /// Filtered samples published.
+    pub published: u64,
+    /// Raw sessions the filter bank followed.
+    pub sessions: u64,
+    /// Raw samples the service missed (its `raw` queue overflowed).
+    pub missed: u64,
+    /// 1 in the sample the service sends as it stops (the final counts), else 0.
     pub stopped: u64,
 }
 

@@ -9,7 +9,8 @@
 //!   driver published in its window. What the driver published is witnessed by a subscriber in
 //!   this process that is never killed (queue 4096, read continuously): per session it must see
 //!   `seq` 0, 1, 2, … without a gap, so it holds every sample the driver published, with its
-//!   `publish_ns`; the driver's own `published=` count when it stops at the end must agree.
+//!   `publish_ns`; the driver's own counters (`mti/imu0/stats`, read by the witness) must
+//!   agree: the sessions it announced, and its final `published` count when it stops.
 //! - `a_stuck_consumer_changes_no_rate_and_is_told_its_exact_loss`: driver + filter at 400 Hz,
 //!   a normal client, one that holds the 16 samples of each topic it may borrow and reads
 //!   nothing for 4 s, and one that just reads nothing for 4 s.
@@ -138,6 +139,19 @@ struct Witness {
     sessions: HashMap<u64, SessionTruth>,
     /// Anything that makes the witness not a complete record.
     anomalies: Vec<String>,
+    /// The sessions of the driver's counters (`mti/imu0/stats`), in the order they came.
+    stats_sessions: Vec<u64>,
+    /// The driver's last counters.
+    last_stats: Option<mti_schemas::stats::DriverStats>,
+}
+
+impl Witness {
+    fn see_stats(&mut self, s: mti_schemas::stats::DriverStats) {
+        if self.stats_sessions.last() != Some(&s.session) {
+            self.stats_sessions.push(s.session);
+        }
+        self.last_stats = Some(s);
+    }
 }
 
 /// Subscribes to `raw` with the largest queue and records every sample until `stop`.
@@ -153,9 +167,14 @@ fn run_witness(
     };
     let client = Client::with_config("imu0", &transport, &config)?;
     let mut raw = client.subscribe_raw()?;
+    let stats = client.subscribe_stats()?;
     let _ = up.send(());
     let mut w = Witness::default();
     while !stop.load(Ordering::Relaxed) {
+        // each driver sends its counters as it starts, once a second and as it stops
+        if let Some(s) = stats.latest()? {
+            w.see_stats(s);
+        }
         let Some(s) = raw.recv_timeout(Duration::from_millis(20))? else {
             continue;
         };
@@ -180,6 +199,9 @@ fn run_witness(
         t.publish_ns.push(s.publish_ns);
         current.store(s.session, Ordering::Relaxed);
     }
+    if let Some(s) = stats.latest()? {
+        w.see_stats(s);
+    }
     ensure!(
         raw.stats().backwards == 0,
         "witness saw seq going backwards"
@@ -187,27 +209,7 @@ fn run_witness(
     Ok(w)
 }
 
-/// The sessions the driver logged (`publishing session=…`) and its final `published=` count.
-fn driver_log(up_log: &str) -> (Vec<u64>, Vec<u64>) {
-    let mut sessions = Vec::new();
-    let mut published = Vec::new();
-    for line in up_log.lines().filter(|l| l.contains("mti_driver")) {
-        if line.contains("publishing")
-            && let Some(v) = field(line, "session")
-            && let Ok(s) = u64::from_str_radix(v.trim_matches('"'), 16)
-        {
-            sessions.push(s);
-        }
-        if line.contains("stopped")
-            && let Some(v) = field(line, "published")
-            && let Ok(n) = v.parse()
-        {
-            published.push(n);
-        }
-    }
-    (sessions, published)
-}
-
+/// The value of ` key=` in a log line.
 fn field<'a>(line: &'a str, key: &str) -> Option<&'a str> {
     let pat = format!("{key}=");
     let i = line.find(&pat)? + pat.len();
@@ -602,17 +604,22 @@ fn random_kill_rounds_recover_within_2_s_and_accounting_is_exact() -> Result<()>
         "witness: {:#?}",
         truth.anomalies
     );
-    let up_log = up.log_text();
-    let (driver_sessions, driver_published) = driver_log(&up_log);
+    let driver_sessions = &truth.stats_sessions;
     ensure!(
-        driver_sessions == truth.order,
+        *driver_sessions == truth.order,
         "driver sessions {driver_sessions:x?} != witnessed {:x?}",
         truth.order
     );
     let last_session = *truth.order.last().context("no session")?;
+    let last = truth.last_stats.context("the driver sent no counters")?;
     ensure!(
-        driver_published == [truth.sessions[&last_session].publish_ns.len() as u64],
-        "the last driver says published {driver_published:?}, the witness saw {}",
+        last.stopped == 1 && last.session == last_session,
+        "the driver's last counters are not the final ones of the last session: {last:?}"
+    );
+    ensure!(
+        last.published == truth.sessions[&last_session].publish_ns.len() as u64,
+        "the last driver says published {}, the witness saw {}",
+        last.published,
         truth.sessions[&last_session].publish_ns.len()
     );
     ensure!(
@@ -640,6 +647,7 @@ fn random_kill_rounds_recover_within_2_s_and_accounting_is_exact() -> Result<()>
     }
     // mti up's own log holds the driver's and the filter's: nothing stale, no error; each
     // child exit is one of our kills.
+    let up_log = up.log_text();
     warnings.extend(bad_lines(&up_log));
     let exits = |name: &str| {
         up_log
@@ -763,8 +771,11 @@ fn a_stuck_consumer_changes_no_rate_and_is_told_its_exact_loss() -> Result<()> {
             std::thread::sleep(Duration::from_millis(10));
         }
     }
+    // the filter sends its first counters once its topics are up
+    let watcher = inst.client()?;
+    let filter_stats = watcher.subscribe_filter_stats()?;
     let mut filter = inst.spawn("mti-filter", &[])?;
-    while !filter.log_text().contains("filtering") {
+    while filter_stats.latest()?.is_none() {
         ensure!(Instant::now() < deadline, "the filter did not start");
         std::thread::sleep(Duration::from_millis(10));
     }
@@ -955,6 +966,7 @@ fn a_stuck_consumer_changes_no_rate_and_is_told_its_exact_loss() -> Result<()> {
         failures.extend(bad_lines(&log.log_text()));
     }
     ensure!(failures.is_empty(), "{failures:#?}");
+    drop((filter_stats, watcher));
     drop((normal, holder, stopper, driver, filter));
     std::thread::sleep(Duration::from_millis(50));
     if !inst.shm_files().is_empty() {

@@ -20,7 +20,7 @@ use iceoryx2::service::port_factory::{event, publish_subscribe};
 use mti_schemas::config::TransportConfig;
 use mti_schemas::device_info::DeviceInfo;
 use mti_schemas::names::{Topic, device_info_service_name, service_name};
-use mti_schemas::stats::DriverStats;
+use mti_schemas::stats::{DriverStats, FilterStats};
 use std::fmt::Debug;
 
 mod error;
@@ -666,3 +666,7 @@ impl DeviceInfoSubscriber {
 pub type StatsPublisher = LatestPublisher<DriverStats>;
 /// A reader of `mti/<device>/stats`.
 pub type StatsSubscriber = LatestSubscriber<DriverStats>;
+/// The filter service's end of `mti/<device>/filter_stats`.
+pub type FilterStatsPublisher = LatestPublisher<FilterStats>;
+/// A reader of `mti/<device>/filter_stats`.
+pub type FilterStatsSubscriber = LatestSubscriber<FilterStats>;

@@ -16,6 +16,7 @@
 //! warm-up (the emulator's and this process's growth are reported beside them).
 
 mod consumers;
+mod counters;
 mod ledger;
 mod memory;
 mod report;
@@ -26,6 +27,7 @@ use crate::common::{Common, stop_flag};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use consumers::{Consumers, Tallies};
+use counters::{Counters, DriverCounters, driver_counters, final_sum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use ledger::{Ledger, Published};
 use memory::Mem;
@@ -35,7 +37,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
 use std::sync::mpsc::Receiver;
 use std::time::{Duration, Instant};
-use supervise::{DriverCounters, Supervised, driver_counters};
+use supervise::Supervised;
 
 /// `mti soak` options.
 #[derive(Debug, Args)]
@@ -106,7 +108,7 @@ fn parse_duration(s: &str) -> Result<Duration, String> {
 }
 
 /// `RUST_LOG` of the children unless one is set.
-const CHILD_LOG: &str = "info,mti_driver::source::serial=debug";
+const CHILD_LOG: &str = "info";
 
 /// The emulator's gap between the two halves of a split write, s.
 const SPLIT_GAP_S: f64 = 200e-6;
@@ -226,6 +228,7 @@ struct Soak {
     published_rx: Receiver<Published>,
     sent: Option<std::fs::File>,
     sent_path: PathBuf,
+    counters: Counters,
     rss: [RssTrack; 4],
 }
 
@@ -288,9 +291,32 @@ impl Soak {
         Ok(())
     }
 
+    /// Notices deaths and restarts children; keeps their counters per start (a dead one's
+    /// last values are read before its successor starts).
     fn check_children(&mut self) -> Result<()> {
+        self.counters.poll()?;
+        let restarts = (self.driver.restarts, self.filter.restarts);
+        let running = (
+            self.driver.pid(&mut self.inst),
+            self.filter.pid(&mut self.inst),
+        );
         self.driver.check(&mut self.inst)?;
         self.filter.check(&mut self.inst)?;
+        if (self.driver.restarts, self.filter.restarts) != restarts {
+            self.counters.poll()?;
+        }
+        if self.driver.restarts != restarts.0 {
+            self.counters.driver.ended();
+        }
+        if self.filter.restarts != restarts.1 {
+            self.counters.filter.ended();
+        }
+        if running.0.is_none() && self.driver.pid(&mut self.inst).is_some() {
+            self.counters.driver.started();
+        }
+        if running.1.is_none() && self.filter.pid(&mut self.inst).is_some() {
+            self.counters.filter.started();
+        }
         let emu = self.inst.proc(self.emulator);
         emu.ensure_running().context("the emulator")?;
         if emu.pid() == 0 {
@@ -301,7 +327,7 @@ impl Soak {
 
     fn interval(&mut self, elapsed: Duration, published_before: u64, since: Duration) -> Interval {
         let (rss, anon) = self.sample_rss();
-        let driver = driver_counters(&self.driver.logs);
+        let driver = driver_counters(&self.counters.driver);
         let l = self.ledger.counts().clone();
         let mut t = self.consumers.tallies();
         let published = published(&t);
@@ -347,24 +373,6 @@ fn published(t: &Tallies) -> u64 {
     t.fast_raw.received() + t.fast_raw.missed()
 }
 
-/// The sum over logs of `key` in the exit line `<target>: stopped published=N …`; `None` if
-/// one log lacks it.
-fn logged_at_stop(logs: &[PathBuf], target: &str, key: &str) -> Option<u64> {
-    let pat = format!("{target}: stopped published=");
-    logs.iter()
-        .map(|p| {
-            let text = std::fs::read_to_string(p).ok()?;
-            let line = text.lines().rev().find(|l| l.contains(&pat))?;
-            let key = format!(" {key}=");
-            let rest = &line[line.find(&key)? + key.len()..];
-            rest.split(|c: char| !c.is_ascii_digit())
-                .next()?
-                .parse::<u64>()
-                .ok()
-        })
-        .sum()
-}
-
 /// Runs `mti soak`.
 pub fn run(common: &Common, args: SoakArgs) -> Result<()> {
     mti_schemas::config::check_range("command line", "--rate", args.rate, 1.0, 2000.0)?;
@@ -403,6 +411,8 @@ pub fn run(common: &Common, args: SoakArgs) -> Result<()> {
     let sent_path = inst.dir().join("sent.jsonl");
     let (tx, published_rx) = std::sync::mpsc::channel();
     let consumers = Consumers::start(&common.device, &inst.transport, seed, tx)?;
+    let client = mti_client::Client::new(&common.device, &inst.transport)?;
+    let counters = Counters::subscribe(&client)?;
     let mut emu_cmd = vec![
         "emulate".to_owned(),
         "--pty".to_owned(),
@@ -461,6 +471,7 @@ pub fn run(common: &Common, args: SoakArgs) -> Result<()> {
         published_rx,
         sent: None,
         sent_path,
+        counters,
         rss: Default::default(),
     };
     let result = drive(&mut soak, &args, warmup, seed, &emu_faults);
@@ -470,9 +481,14 @@ pub fn run(common: &Common, args: SoakArgs) -> Result<()> {
     let joined = soak.consumers.join();
     soak.inst.proc(soak.emulator).stop();
     soak.filter.stop(&mut soak.inst);
+    // their final counters, sent as they stopped
+    let polled = soak.counters.poll();
+    soak.counters.driver.ended();
+    soak.counters.filter.ended();
     let summary = match result {
         Ok(intervals) => {
             joined?;
+            polled?;
             finish(&mut soak, &args, warmup, seed, emu_faults, intervals)?
         }
         Err(e) => {
@@ -502,6 +518,7 @@ fn drive(
 ) -> Result<(Vec<Interval>, Duration)> {
     let stop = stop_flag()?;
     soak.filter.start(&mut soak.inst)?;
+    soak.counters.filter.started();
     // The filter subscribes to `raw` before it creates `filtered`: once that is up, the
     // driver's first sample reaches it.
     let deadline = Instant::now() + Duration::from_secs(3);
@@ -510,6 +527,7 @@ fn drive(
     }
     std::thread::sleep(Duration::from_millis(50));
     soak.driver.start(&mut soak.inst)?;
+    soak.counters.driver.started();
     let start = Instant::now();
     let tty = std::io::stderr().is_terminal();
     let bar = if tty {
@@ -615,10 +633,11 @@ fn finish(
     let latency = Latency::from(&t.latency_all);
     let slow_long_pauses = t.slow_long_pauses;
     drop(t);
-    let driver: DriverCounters = driver_counters(&soak.driver.logs);
-    let driver_published = logged_at_stop(&soak.driver.logs, "mti_driver::run", "published");
-    let filter_published = logged_at_stop(&soak.filter.logs, "mti_filter", "published");
-    let filter_missed = logged_at_stop(&soak.filter.logs, "mti_filter", "missed");
+    let driver: DriverCounters = driver_counters(&soak.counters.driver);
+    let c = &soak.counters;
+    let driver_published = final_sum(&c.driver, |s| s.stopped == 1, |s| s.published);
+    let filter_published = final_sum(&c.filter, |s| s.stopped == 1, |s| s.published);
+    let filter_missed = final_sum(&c.filter, |s| s.stopped == 1, |s| s.missed);
     let l = soak.ledger.counts().clone();
     let c = &consumers;
     let unexplained = report::Unexplained {

@@ -2,9 +2,9 @@
 //! text lines or (`--json`) one JSON object per line.
 
 use super::consumers::{Tallies, TopicTally};
+use super::counters::DriverCounters;
 use super::ledger::LedgerCounts;
 use super::memory::Mem;
-use super::supervise::DriverCounters;
 use hdrhistogram::Histogram;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -229,7 +229,7 @@ pub struct Checks {
 
 impl Checks {
     /// Every topic against what was published: `raw` per session against the fast consumer's
-    /// `raw` (which must miss nothing; its own total is checked against the driver's logs),
+    /// `raw` (which must miss nothing; its own total is checked against the driver's counters),
     /// `filtered` against the fast consumer's `filtered`.
     pub fn new(t: &Tallies) -> Self {
         let raw = |s: u64| t.fast_raw.session(s).map_or(0, |x| x.received + x.missed);
@@ -286,10 +286,10 @@ pub struct Unexplained {
     /// Frames the ledger had to drop unclassified.
     pub overflow: u64,
     /// Samples the fast consumer missed (`raw` + `filtered`), less the raw samples the filter
-    /// logged as missed (those `filtered` samples were never published).
+    /// counted as missed (those `filtered` samples were never published).
     pub fast_missed: u64,
     /// Accounting differences of the four topic checks, and between the fast consumer's
-    /// totals and what the driver and the filter logged as published.
+    /// totals and what the driver and the filter counted as published (their stats services).
     pub accounting: u64,
 }
 
@@ -322,11 +322,13 @@ pub struct Summary {
     pub emulator_args: Vec<String>,
     /// Raw samples published (the fast consumer's count over all sessions).
     pub published: u64,
-    /// What the driver logged as published (its exit lines, summed over its starts).
+    /// What the driver counted as published (its final `mti/<device>/stats`, summed over its
+    /// starts; `None` if one start sent no final counters).
     pub driver_published: Option<u64>,
-    /// What the filter logged as published (its exit lines, summed over its starts).
+    /// What the filter counted as published (its final `mti/<device>/filter_stats`, summed
+    /// over its starts).
     pub filter_published: Option<u64>,
-    /// Raw samples the filter logged as missed (its `raw` queue overflowed): gaps in
+    /// Raw samples the filter counted as missed (its `raw` queue overflowed): gaps in
     /// `filtered` for every consumer, counted by the filter.
     pub filter_missed: Option<u64>,
     /// Driver sessions.
@@ -381,7 +383,7 @@ impl Summary {
         );
         let _ = writeln!(
             s,
-            "published {} in {} session(s) (driver logged {}); filter published {} missed {}; restarts driver {} filter {}",
+            "published {} in {} session(s) (driver counted {}); filter published {} missed {}; restarts driver {} filter {}",
             self.published,
             self.sessions,
             opt(self.driver_published),

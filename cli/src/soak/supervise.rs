@@ -1,7 +1,8 @@
 //! Children of the soak that are restarted when they die (driver and filter), on top of the
 //! benchmark's isolated [`Instance`]: the same backoff as `mti up` (0.1 s, doubling per
 //! quick death to 1 s, reset after 1 s of running), a count of restarts, and the log file of
-//! every start.
+//! every start (copied to `--out`; nothing reads it: the counters come from the services,
+//! [`super::counters`]).
 
 use crate::bench::iso::Instance;
 use anyhow::Result;
@@ -96,125 +97,5 @@ impl Supervised {
         if let Some(i) = self.index.take() {
             inst.proc(i).stop();
         }
-    }
-}
-
-/// The driver's serial counters, from its log lines `serial status` (every 10 s, at debug)
-/// and `serial source stopped` (at exit).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
-pub struct DriverCounters {
-    /// Frames missing by PacketCounter.
-    pub lost_frames: u64,
-    /// Frames whose checksum was wrong.
-    pub bad_checksums: u64,
-    /// Frames whose header was impossible (only at exit).
-    pub bad_headers: u64,
-    /// MTData2 frames whose payload did not decode (only at exit).
-    pub bad_mtdata2: u64,
-    /// Bytes that were not part of a valid frame.
-    pub bytes_skipped: u64,
-    /// Reopened ports after an outage (`reconnected` lines).
-    pub reconnects: u64,
-    /// Whether the counters come from the exit line (complete) or a status line.
-    pub final_line: bool,
-}
-
-impl DriverCounters {
-    /// The counters of one driver log; `None` if it has no counter line yet.
-    pub fn from_log(text: &str) -> Option<Self> {
-        let reconnects = text
-            .lines()
-            .filter(|l| l.contains("mti_driver::source::serial") && l.contains(" reconnected"))
-            .count() as u64;
-        let line = text
-            .lines()
-            .rev()
-            .find(|l| l.contains("serial source stopped") || l.contains("serial status"))?;
-        let n = |key: &str| logged(line, key).unwrap_or(0);
-        Some(Self {
-            lost_frames: n("lost_frames"),
-            bad_checksums: n("bad_checksums"),
-            bad_headers: n("bad_headers"),
-            bad_mtdata2: n("bad_mtdata2"),
-            bytes_skipped: n("bytes_skipped"),
-            reconnects,
-            final_line: line.contains("serial source stopped"),
-        })
-    }
-
-    /// Frames the driver refused: bad checksums, bad headers, undecodable payloads.
-    pub fn bad_frames(&self) -> u64 {
-        self.bad_checksums + self.bad_headers + self.bad_mtdata2
-    }
-
-    /// The sum over several driver runs.
-    pub fn add(self, o: Self) -> Self {
-        Self {
-            lost_frames: self.lost_frames + o.lost_frames,
-            bad_checksums: self.bad_checksums + o.bad_checksums,
-            bad_headers: self.bad_headers + o.bad_headers,
-            bad_mtdata2: self.bad_mtdata2 + o.bad_mtdata2,
-            bytes_skipped: self.bytes_skipped + o.bytes_skipped,
-            reconnects: self.reconnects + o.reconnects,
-            final_line: self.final_line && o.final_line,
-        }
-    }
-}
-
-/// The counters summed over the logs of every start of the driver.
-pub fn driver_counters(logs: &[PathBuf]) -> DriverCounters {
-    logs.iter()
-        .filter_map(|p| std::fs::read_to_string(p).ok())
-        .filter_map(|t| DriverCounters::from_log(&t))
-        .fold(
-            DriverCounters {
-                final_line: true,
-                ..DriverCounters::default()
-            },
-            DriverCounters::add,
-        )
-}
-
-/// The number after ` key=` in a log line.
-fn logged(line: &str, key: &str) -> Option<u64> {
-    let pat = format!(" {key}=");
-    let rest = &line[line.find(&pat)? + pat.len()..];
-    rest.trim_start_matches('"')
-        .split(|c: char| !c.is_ascii_digit())
-        .next()?
-        .parse()
-        .ok()
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn counters_are_read_from_the_last_counter_line() {
-        let log = "\
-2026-12-13T17:23:28Z  INFO mti_driver::source::serial: reconnected outage_s=\"2.62\"
-2026-12-13T17:23:36Z DEBUG mti_driver::source::serial: serial status samples=12836 lost_frames=5105 bad_checksums=3 bytes_skipped=40 drift_ppm=\"-18.30\"
-";
-        let c = DriverCounters::from_log(log);
-        assert_eq!(
-            c,
-            Some(DriverCounters {
-                lost_frames: 5105,
-                bad_checksums: 3,
-                bytes_skipped: 40,
-                reconnects: 1,
-                ..DriverCounters::default()
-            })
-        );
-        let end = format!(
-            "{log}2026-12-13T17:23:38Z  INFO mti_driver::source::serial: serial source stopped samples=16831 lost_frames=5106 duplicate_frames=0 frames=16968 bad_checksums=4 bad_headers=1 bytes_skipped=41 bad_mtdata2=2 reconnects=1 device_restarts=0\n"
-        );
-        let c = DriverCounters::from_log(&end).unwrap_or_default();
-        assert_eq!(
-            (c.lost_frames, c.bad_frames(), c.final_line),
-            (5106, 7, true)
-        );
-        assert_eq!(DriverCounters::from_log("nothing\n"), None);
     }
 }
