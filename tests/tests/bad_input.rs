@@ -1246,7 +1246,7 @@ fn decoding_garbage_skips_and_counts_every_byte() -> Result<()> {
 
 #[test]
 fn the_one_line_rule_rejects_what_it_should() {
-    let log = "2026-12-13T15:27:58.952099Z ERROR mti_logging: x";
+    let log = "2026-12-13T15:27:58.952099Z ERROR mti_logging: x"; // text-ok: input of the message-rule unit test
     assert!(cause_line("mti", &format!("{log}\nmti: error: bad `k`\n")).is_ok());
     // a cause over two lines, a second cause, none, a usage text, clap's unfolded form
     assert!(cause_line("mti", "mti: error: bad\n  |\n1 | [driver\n").is_err());

@@ -211,7 +211,7 @@ fn run_witness(
 
 /// The value of ` key=` in a log line.
 fn field<'a>(line: &'a str, key: &str) -> Option<&'a str> {
-    let pat = format!("{key}=");
+    let pat = format!("{key}="); // text-ok: left, the dead-node cleanup count has no service yet
     let i = line.find(&pat)? + pat.len();
     line[i..].split_whitespace().next()
 }
@@ -510,6 +510,16 @@ fn random_kill_rounds_recover_within_2_s_and_accounting_is_exact() -> Result<()>
 
     let mut recoveries: Vec<(Role, Duration)> = Vec::new();
     let mut kills: BTreeMap<Role, u64> = BTreeMap::new();
+    // Each child exit must be one of our kills: the pids of the children (from /proc) change
+    // only for the role killed.
+    let children = || {
+        (
+            child_named(up.pid(), "mti-driver"),
+            child_named(up.pid(), "mti-filter"),
+        )
+    };
+    let mut pids = children();
+    let mut other_exits: Vec<String> = Vec::new();
     let result = (|| -> Result<()> {
         for round in 0..rounds {
             std::thread::sleep(
@@ -520,6 +530,12 @@ fn random_kill_rounds_recover_within_2_s_and_accounting_is_exact() -> Result<()>
                 1 => Role::Filter,
                 _ => Role::Client,
             };
+            if children() != pids {
+                other_exits.push(format!(
+                    "round {round}: before the kill, children {:?} != {pids:?}",
+                    children()
+                ));
+            }
             let killed_session = current.load(Ordering::Relaxed);
             let kill_wall = std::time::SystemTime::now();
             let kill_ns = monotonic_ns();
@@ -564,7 +580,8 @@ fn random_kill_rounds_recover_within_2_s_and_accounting_is_exact() -> Result<()>
                     log_time(kill_wall - Duration::from_millis(50)),
                     log_time(kill_wall + took + Duration::from_millis(100)),
                 );
-                for l in up.log_text().lines() {
+                let lines: Vec<String> = up.log_text().lines().map(str::to_owned).collect(); // text-ok: printed on a slow round, not read
+                for l in lines {
                     if l.len() > 27 && l[..27] >= *from && l[..27] <= *to {
                         eprintln!("    | {l}");
                     }
@@ -575,6 +592,17 @@ fn random_kill_rounds_recover_within_2_s_and_accounting_is_exact() -> Result<()>
                     && child_named(up.pid(), "mti-filter").is_some(),
                 "round {round}: mti up does not run both children"
             );
+            let now = children();
+            let (driver_new, filter_new) = (now.0 != pids.0, now.1 != pids.1);
+            if (driver_new, filter_new) != (role == Role::Driver, role == Role::Filter) {
+                other_exits.push(format!(
+                    "round {round}: killed {role:?}, children {pids:?} became {now:?}"
+                ));
+            }
+            pids = now;
+        }
+        if children() != pids {
+            other_exits.push(format!("at the end, children {:?} != {pids:?}", children()));
         }
         Ok(())
     })();
@@ -645,18 +673,9 @@ fn random_kill_rounds_recover_within_2_s_and_accounting_is_exact() -> Result<()>
         }
         warnings.extend(bad_lines(&log.warnings.join("\n")));
     }
-    // mti up's own log holds the driver's and the filter's: nothing stale, no error; each
-    // child exit is one of our kills.
+    // mti up's own log holds the driver's and the filter's: nothing stale, no error.
     let up_log = up.log_text();
     warnings.extend(bad_lines(&up_log));
-    let exits = |name: &str| {
-        up_log
-            .lines()
-            .filter(|l| l.contains("exited") && l.contains(&format!("child=\"{name}\"")))
-            .collect::<Vec<_>>()
-    };
-    let (driver_exits, filter_exits) = (exits("mti-driver"), exits("mti-filter"));
-    let dead_node_notes = up_log.matches("Detected dead node").count();
 
     let mut times: Vec<Duration> = recoveries.iter().map(|r| r.1).collect();
     times.sort();
@@ -698,7 +717,6 @@ fn random_kill_rounds_recover_within_2_s_and_accounting_is_exact() -> Result<()>
             .map(|t| t.publish_ns.len())
             .sum::<usize>()
     );
-    eprintln!("  iceoryx2 dead-node notes in the logs: {dead_node_notes}");
     for l in up_log
         .lines()
         .filter(|l| l.contains("WARN") && !l.contains("exited"))
@@ -709,13 +727,8 @@ fn random_kill_rounds_recover_within_2_s_and_accounting_is_exact() -> Result<()>
     ensure!(acc.failures.is_empty(), "accounting: {:#?}", acc.failures);
     ensure!(warnings.is_empty(), "bad log lines: {warnings:#?}");
     ensure!(
-        driver_exits.len() as u64 == kills.get(&Role::Driver).copied().unwrap_or(0)
-            && filter_exits.len() as u64 == kills.get(&Role::Filter).copied().unwrap_or(0)
-            && driver_exits
-                .iter()
-                .chain(&filter_exits)
-                .all(|l| l.contains("SIGKILL")),
-        "child exits other than our kills: {driver_exits:#?} {filter_exits:#?}"
+        other_exits.is_empty(),
+        "child exits other than our kills: {other_exits:#?}"
     );
     let slow: Vec<_> = recoveries
         .iter()
@@ -765,8 +778,9 @@ fn a_stuck_consumer_changes_no_rate_and_is_told_its_exact_loss() -> Result<()> {
     let mut stopper = inst.spawn(CLIENT, &stall("0"))?;
     // all three subscribed before the filter and the driver start: each sees the whole session
     let deadline = Instant::now() + Duration::from_secs(20);
+    let ready = |c: &Proc| c.log_text().lines().any(|l| l.starts_with("ready ")); // text-ok: the fault client's record (its stdout)
     for c in [&normal, &holder, &stopper] {
-        while !c.log_text().lines().any(|l| l.starts_with("ready ")) {
+        while !ready(c) {
             ensure!(Instant::now() < deadline, "a client did not get ready");
             std::thread::sleep(Duration::from_millis(10));
         }

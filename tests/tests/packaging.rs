@@ -188,7 +188,7 @@ fn the_udev_rule_parses_and_sets_what_the_doctor_checks() -> Result<()> {
     ensure!(parse_rule(r#"SUBSYSTEM=="tty", GROUP=dialout"#).is_err());
     ensure!(check_term(&parse_rule(r#"ACTION="add""#)?[0]).is_err());
     // Where udevadm can verify rules (systemd 254 and later), it must agree.
-    if let Ok(out) = Command::new("udevadm").args(["verify", "--help"]).output()
+    if let Ok(out) = Command::new("udevadm").args(["verify", "--help"]).output() // text-ok: a system tool's exit status
         && out.status.success()
     {
         let v = Command::new("udevadm").arg("verify").arg(&path).output()?;

@@ -299,7 +299,7 @@ fn corrupted_and_dropped_frames_are_counted_and_the_rest_published() -> Result<(
     assert_eq!(lost, bad, "lost_frames vs faults injected");
     let bad_sums = r.stats.bad_checksums + r.stats.bad_headers;
     assert!(bad_sums > 0);
-    assert!(!r.driver_log.contains("panicked"));
+    assert!(!r.driver_log.contains("panicked")); // text-ok: no panic
     eprintln!(
         "corruption: {untouched} untouched frames all published, {bad} corrupted/dropped = \
          {lost} lost_frames, {bad_sums} bad checksums+headers"
@@ -369,9 +369,9 @@ fn an_output_the_baud_rate_cannot_carry_stops_the_driver_with_the_reason() -> Re
     let code = drv.wait_exit(Duration::from_secs(15))?;
     let log = drv.log_text();
     assert_eq!(code, Some(1), "{log}");
-    assert!(log.contains("error 41 (DataOverflow)"), "{log}");
-    assert!(log.contains("raise the baud rate"), "{log}");
-    assert!(log.contains("115200 Bd"), "{log}");
+    assert!(log.contains("error 41 (DataOverflow)"), "{log}"); // text-ok: the refusal's message
+    assert!(log.contains("raise the baud rate"), "{log}"); // text-ok: the refusal's message
+    assert!(log.contains("115200 Bd"), "{log}"); // text-ok: the refusal's message
     Ok(())
 }
 

@@ -3,7 +3,8 @@
 //! client in this process records every raw sample published. Asserted per run: no panic,
 //! every frame the emulator logged as clean was published, nothing else was (matched by
 //! PacketCounter and SampleTimeFine, in order, `seq` without a gap), and the driver's
-//! counters equal what was injected:
+//! counters on `mti/imu0/stats` equal what the emulator's typed frame log (`SentFrame`) says:
+//! - `published` and `samples` = the samples received, each a clean frame of the log;
 //! - `lost_frames` = the frames between the first and the last published sample that were
 //!   not clean (dropped, corrupted, a byte deleted, lost to an unplug), exactly, and so are
 //!   the PacketCounter gaps;
@@ -67,7 +68,7 @@ struct Matrix {
 /// else, `seq` contiguous in one session, `lost_frames` and the PacketCounter gaps exact.
 fn check_matrix(r: &Run) -> Result<Matrix> {
     for (who, log) in [("driver", &r.driver_log), ("emulator", &r.emulator_log)] {
-        ensure!(!log.contains("panicked"), "the {who} panicked:\n{log}");
+        ensure!(!log.contains("panicked"), "the {who} panicked:\n{log}"); // text-ok: no panic
     }
     let unsettled = r.emulator.unsettled;
     ensure!(
@@ -138,6 +139,15 @@ fn check_matrix(r: &Run) -> Result<Matrix> {
     ensure!(
         gaps == lost,
         "PacketCounter gaps {gaps} vs {lost} frames lost"
+    );
+    // the driver's counters on mti/imu0/stats against the frame log: every sample it made
+    // from a frame was published, and every one published is a clean frame of the log
+    ensure!(
+        r.stats.published == s.len() as u64 && r.stats.samples == s.len() as u64,
+        "driver published {} samples {} vs {} clean frames received",
+        r.stats.published,
+        r.stats.samples,
+        s.len()
     );
     let lost_frames = r.stats.lost_frames;
     ensure!(

@@ -61,7 +61,7 @@ fn a_killed_filter_is_restarted_within_a_second_and_subscribers_resume() -> Resu
     );
     let log = up.log_text();
     for bad in ["stale", "corrupt", "ERROR"] {
-        assert!(!log.contains(bad), "`{bad}` in the log:\n{log}");
+        assert!(!log.contains(bad), "`{bad}` in the log:\n{log}"); // text-ok: no error logged
     }
     Ok(())
 }
@@ -132,11 +132,11 @@ fn bad_configs_are_refused_by_key_and_value_with_nothing_left_running() -> Resul
         let log = up.log_text();
         for w in words {
             assert!(
-                log.contains(w),
+                log.contains(w), // text-ok: the refusal's message
                 "message for {toml:?} does not name `{w}`:\n{log}"
             );
         }
-        assert!(log.contains("mti.toml"), "message names the file:\n{log}");
+        assert!(log.contains("mti.toml"), "message names the file:\n{log}"); // text-ok: the refusal's message
         assert!(children_of(pid).is_empty());
         assert!(inst.shm_files().is_empty());
         for bin in bins {
