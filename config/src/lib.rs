@@ -3,12 +3,41 @@
 //! ([`ConfigError`]) that name the file, key and value.
 //!
 //! Each crate owns its section type (`[driver]` in mti-driver, `[filter]` in mti-filter; the
-//! shared `[transport]` and `[client]` are in `mti_schemas::config`) and parses it with
-//! [`ConfigFile::section`]; unknown keys, wrong types and out-of-range values are errors.
+//! shared `[transport]` and `[client]` are in `mti_schemas::config`) and implements
+//! [`Section`] for it: its name and its checks. [`ConfigFile::get`] parses and checks one
+//! section (the one loader every binary uses); unknown keys, wrong types and out-of-range
+//! values are errors.
 
 pub use mti_schemas::config::{ClientConfig, ConfigError, TransportConfig, check_range};
 use serde::de::DeserializeOwned;
 use std::path::{Path, PathBuf};
+
+/// A section of the configuration file: its name and the checks of its values.
+pub trait Section: DeserializeOwned + Default {
+    /// The section's name in the file (one of [`SECTIONS`]).
+    const NAME: &'static str;
+
+    /// Checks the values (ranges, combinations); `origin` names the file or the command line
+    /// for the message.
+    fn validate(&self, origin: &str) -> Result<(), ConfigError> {
+        let _ = origin;
+        Ok(())
+    }
+}
+
+impl Section for ClientConfig {
+    const NAME: &'static str = "client";
+
+    fn validate(&self, origin: &str) -> Result<(), ConfigError> {
+        ClientConfig::validate(self, origin)
+    }
+}
+
+/// `[transport]`: the prefix and root path are checked where the iceoryx2 config is built
+/// (`mti_transport::iceoryx_config`), which this crate does not link.
+impl Section for TransportConfig {
+    const NAME: &'static str = "transport";
+}
 
 /// The sections a configuration file may have.
 pub const SECTIONS: [&str; 5] = ["driver", "filter", "client", "transport", "bridge"];
@@ -76,6 +105,14 @@ impl ConfigFile {
         }
     }
 
+    /// Parses section `T` strictly and checks it ([`Section::validate`], the message naming
+    /// this file); a missing section gives `T::default()`.
+    pub fn get<T: Section>(&self) -> Result<T, ConfigError> {
+        let value: T = self.section(T::NAME)?;
+        value.validate(&self.origin())?;
+        Ok(value)
+    }
+
     /// Parses one section strictly (`#[serde(deny_unknown_fields)]` on `T` makes unknown keys
     /// errors); a missing section gives `T::default()`.
     pub fn section<T: DeserializeOwned + Default>(&self, name: &str) -> Result<T, ConfigError> {
@@ -104,6 +141,24 @@ mod tests {
     #[serde(deny_unknown_fields, default)]
     struct Demo {
         rate: f64,
+    }
+
+    impl Section for Demo {
+        const NAME: &'static str = "driver";
+
+        fn validate(&self, origin: &str) -> Result<(), ConfigError> {
+            check_range(origin, "driver.rate", self.rate, 0.0, 100.0)
+        }
+    }
+
+    #[test]
+    fn a_section_is_parsed_and_checked_by_its_trait() {
+        let c = ConfigFile::parse("[driver]\nrate = 50.0\n", Path::new("x.toml")).unwrap();
+        assert_eq!(c.get::<Demo>().unwrap(), Demo { rate: 50.0 });
+        assert_eq!(c.get::<ClientConfig>().unwrap(), ClientConfig::default());
+        let c = ConfigFile::parse("[driver]\nrate = 500.0\n", Path::new("x.toml")).unwrap();
+        let e = c.get::<Demo>().unwrap_err().to_string();
+        assert!(e.contains("driver.rate") && e.contains("x.toml"), "{e}");
     }
 
     #[test]

@@ -83,6 +83,14 @@ pub fn parse_device_id(s: &str) -> Option<crate::xbus::DeviceId> {
     u32::from_str_radix(hex, 16).ok().map(crate::xbus::DeviceId)
 }
 
+impl mti_config::Section for DriverConfig {
+    const NAME: &'static str = "driver";
+
+    fn validate(&self, origin: &str) -> Result<(), ConfigError> {
+        DriverConfig::validate(self, origin)
+    }
+}
+
 impl DriverConfig {
     /// The device asked for (`device_id`), once validated.
     pub fn wanted_device(&self) -> Option<crate::xbus::DeviceId> {

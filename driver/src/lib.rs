@@ -3,6 +3,7 @@
 //! its noise model, the sample sources, the raw publisher and the driver's counters
 //! ([`stats::StatsReporter`]).
 
+pub mod cmd;
 pub mod config;
 pub mod device;
 pub mod emulator;

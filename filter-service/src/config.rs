@@ -65,6 +65,14 @@ impl Default for FilterConfig {
     }
 }
 
+impl mti_config::Section for FilterConfig {
+    const NAME: &'static str = "filter";
+
+    fn validate(&self, origin: &str) -> Result<(), ConfigError> {
+        FilterConfig::validate(self, origin)
+    }
+}
+
 impl FilterConfig {
     /// Checks every value's range; errors name the full key (`filter.gyr.c0`) and the value.
     /// `origin` is the file name (or `command line`) the values came from.

@@ -4,7 +4,9 @@
 
 pub mod allan;
 pub mod bank;
+pub mod cmd;
 pub mod config;
 pub mod filters;
+pub mod offline;
 pub mod run;
 pub mod service;
