@@ -8,7 +8,7 @@ use crate::device::{DeviceError, SetupRequest};
 use crate::emulator::{EmulatorConfig, EmulatorError, SentLogError};
 use crate::run::{Driver, RunError, open_recorder, record};
 use crate::sim::SimConfig;
-use crate::source::replay::{ReplaySource, Speed};
+use crate::source::replay::{Passes, ReplaySource, Speed};
 use crate::source::serial::{SerialSettings, SerialSource};
 use crate::source::sim::SimSource;
 use crate::source::{Source, SourceError};
@@ -375,7 +375,12 @@ fn open_source(cli: &Cli, driver: &DriverConfig) -> Result<Box<dyn Source>, CmdE
                     "needs --replay FILE.mcap",
                 ));
             };
-            let source = ReplaySource::open(path, None, cli.speed, cli.looping)?;
+            let passes = if cli.looping {
+                Passes::Loop
+            } else {
+                Passes::Once
+            };
+            let source = ReplaySource::open(path, None, cli.speed, passes)?;
             tracing::info!(file = %path.display(), samples = source.expected(), speed = ?cli.speed, "replaying");
             Box::new(source)
         }

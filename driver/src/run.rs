@@ -119,7 +119,9 @@ impl Driver {
         let outcome = self.pump(source, stop, count);
         self.stats.finish(self.session(), source);
         outcome?;
-        Ok(self.stats.stats(self.session(), source, true))
+        Ok(self
+            .stats
+            .stats(self.session(), source, mti_schemas::stats::Phase::Stopped))
     }
 
     /// Finishes the recording, if one was made.

@@ -5,7 +5,7 @@
 use crate::source::Source;
 use iceoryx2::prelude::Node;
 use mti_schemas::names::stats_service_name;
-use mti_schemas::stats::DriverStats;
+use mti_schemas::stats::{DriverStats, Phase};
 use mti_schemas::time::monotonic_ns;
 use mti_transport::{Ipc, StatsPublisher, TransportError};
 use std::time::{Duration, Instant};
@@ -45,13 +45,13 @@ impl StatsReporter {
     }
 
     /// The counters now.
-    pub fn stats(&self, session: u64, source: &dyn Source, stopped: bool) -> DriverStats {
+    pub fn stats(&self, session: u64, source: &dyn Source, phase: Phase) -> DriverStats {
         let mut stats = DriverStats {
             session,
             stamp_ns: monotonic_ns(),
             published: self.published,
             sessions: self.sessions,
-            stopped: u64::from(stopped),
+            stopped: phase.stopped_field(),
             ..DriverStats::default()
         };
         source.fill_stats(&mut stats);
@@ -64,12 +64,12 @@ impl StatsReporter {
         if self.last.is_some_and(|t| t.elapsed() < STATS_PERIOD) {
             return;
         }
-        self.send(&self.stats(session, source, false));
+        self.send(&self.stats(session, source, Phase::Running));
     }
 
     /// Sends the final counters (`stopped` = 1).
     pub fn finish(&mut self, session: u64, source: &dyn Source) {
-        self.send(&self.stats(session, source, true));
+        self.send(&self.stats(session, source, Phase::Stopped));
     }
 
     fn send(&mut self, stats: &DriverStats) {

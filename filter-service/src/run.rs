@@ -6,7 +6,7 @@ use crate::config::FilterConfig;
 use crate::service::{FilterService, ServiceError, ServiceStats};
 use iceoryx2::prelude::Node;
 use mti_schemas::names::filter_stats_service_name;
-use mti_schemas::stats::FilterStats;
+use mti_schemas::stats::{FilterStats, Phase};
 use mti_schemas::time::monotonic_ns;
 use mti_transport::{Delivery, FilterStatsPublisher, Ipc};
 use std::sync::atomic::AtomicBool;
@@ -26,13 +26,13 @@ pub enum RunError {
 }
 
 /// The counters of `stats`, taken now.
-pub fn filter_stats(stats: &ServiceStats, stopped: bool) -> FilterStats {
+pub fn filter_stats(stats: &ServiceStats, phase: Phase) -> FilterStats {
     FilterStats {
         stamp_ns: monotonic_ns(),
         published: stats.published,
         sessions: stats.bank.sessions,
         missed: stats.bank.missed,
-        stopped: u64::from(stopped),
+        stopped: phase.stopped_field(),
     }
 }
 
@@ -65,10 +65,10 @@ pub fn serve(
             tracing::warn!(error = %e, "cannot send the filter's counters");
         }
     };
-    send(&filter_stats(&service.stats(), false));
+    send(&filter_stats(&service.stats(), Phase::Running));
     tracing::info!(%algorithm, device, busy_poll, spin_before_sleep_us, "filtering");
     let stats = service.run(stop).map_err(failed)?;
-    send(&filter_stats(&stats, true));
+    send(&filter_stats(&stats, Phase::Stopped));
     tracing::info!(
         published = stats.published,
         sessions = stats.bank.sessions,

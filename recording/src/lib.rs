@@ -86,6 +86,15 @@ pub struct ImuTruth {
     pub turn_on_bias: [f64; 6],
 }
 
+/// Which of the recorder's encode buffers a message is written from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Encoding {
+    /// The JSON of the mti channels.
+    Json,
+    /// The CDR of the ROS 2 `imu` channel.
+    Cdr,
+}
+
 /// Why a recording could not be written or read.
 #[derive(Debug, Error)]
 pub enum RecordingError {
@@ -341,7 +350,7 @@ impl Recorder {
         channel: u16,
         seq: u64,
         stamp_ns: u64,
-        which: u8,
+        encoding: Encoding,
     ) -> Result<(), RecordingError> {
         let header = mcap::records::MessageHeader {
             channel_id: channel,
@@ -349,7 +358,10 @@ impl Recorder {
             log_time: wall_ns(),
             publish_time: self.to_wall(stamp_ns),
         };
-        let data = if which == b'c' { &self.cdr } else { &self.json };
+        let data = match encoding {
+            Encoding::Cdr => &self.cdr,
+            Encoding::Json => &self.json,
+        };
         self.writer
             .write_to_known_channel(&header, data)
             .map_err(|source| RecordingError::Mcap {
@@ -408,13 +420,13 @@ impl Recorder {
     /// Records a raw sample on `raw` and, as CDR, on `imu`.
     pub fn raw(&mut self, s: &RawImuSample) -> Result<(), RecordingError> {
         self.encode(s);
-        self.put(self.raw, s.seq, s.stamp_ns, b'j')?;
+        self.put(self.raw, s.seq, s.stamp_ns, Encoding::Json)?;
         let wall = self.to_wall(s.stamp_ns);
         let frame = format!("{}_imu", self.device);
         let mut cdr = std::mem::take(&mut self.cdr);
         imu_cdr(s, wall, &frame, &self.cov, &mut cdr);
         self.cdr = cdr;
-        self.put(self.imu, s.seq, s.stamp_ns, b'c')?;
+        self.put(self.imu, s.seq, s.stamp_ns, Encoding::Cdr)?;
         self.counts.raw += 1;
         self.counts.imu += 1;
         Ok(())
@@ -423,7 +435,7 @@ impl Recorder {
     /// Records a filtered sample.
     pub fn filtered(&mut self, s: &FilteredImuSample) -> Result<(), RecordingError> {
         self.encode(s);
-        self.put(self.filtered, s.seq, s.stamp_ns, b'j')?;
+        self.put(self.filtered, s.seq, s.stamp_ns, Encoding::Json)?;
         self.counts.filtered += 1;
         Ok(())
     }
@@ -431,7 +443,7 @@ impl Recorder {
     /// Records the truth of a sample.
     pub fn truth(&mut self, t: &ImuTruth) -> Result<(), RecordingError> {
         self.encode(t);
-        self.put(self.truth, t.seq, t.stamp_ns, b'j')?;
+        self.put(self.truth, t.seq, t.stamp_ns, Encoding::Json)?;
         self.counts.truth += 1;
         Ok(())
     }

@@ -32,12 +32,12 @@ pub struct Recording {
 /// driver) gives its first `sensor_msgs/msg/Imu` CDR channel as `raw` instead (`seq` from 0
 /// in file order, one session, stamps from the headers). A cut or damaged file is an error.
 pub fn read(path: &Path, device: Option<&str>) -> Result<Recording, RecordingError> {
-    read_with(path, device, false, true).map(|(r, _)| r)
+    read_with(path, device, Integrity::Whole, Channels::All).map(|(r, _)| r)
 }
 
 /// Reads only the `raw` channel (what a replay needs; the other channels are not decoded).
 pub fn read_raw(path: &Path, device: Option<&str>) -> Result<Vec<RawImuSample>, RecordingError> {
-    read_with(path, device, false, false).map(|(r, _)| r.raw)
+    read_with(path, device, Integrity::Whole, Channels::RawOnly).map(|(r, _)| r.raw)
 }
 
 /// Reads what a cut file still holds (a recorder killed before it finished): every complete
@@ -47,7 +47,25 @@ pub fn read_salvage(
     path: &Path,
     device: Option<&str>,
 ) -> Result<(Recording, bool), RecordingError> {
-    read_with(path, device, true, true)
+    read_with(path, device, Integrity::Salvage, Channels::All)
+}
+
+/// Whether the file must be whole, or what a cut file holds is read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Integrity {
+    /// A cut or damaged file is an error.
+    Whole,
+    /// Every complete chunk up to the first damaged or missing one.
+    Salvage,
+}
+
+/// Which channels a reader decodes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Channels {
+    /// `raw`, `filtered` and `truth`.
+    All,
+    /// `raw` only (a replay).
+    RawOnly,
 }
 
 /// The mti channels a reader decodes.
@@ -78,12 +96,12 @@ fn number(raw: &mut [RawImuSample], first: u64) {
 
 impl Kind {
     /// The channel kind of an mti topic `/mti/<device>/<channel>`, with its device.
-    fn of_topic(topic: &str, all_channels: bool) -> Option<(&str, Kind)> {
+    fn of_topic(topic: &str, channels: Channels) -> Option<(&str, Kind)> {
         let (dev, channel) = topic.strip_prefix("/mti/")?.split_once('/')?;
         let kind = match channel {
             "raw" => Kind::Raw,
-            "filtered" if all_channels => Kind::Filtered,
-            "truth" if all_channels => Kind::Truth,
+            "filtered" if channels == Channels::All => Kind::Filtered,
+            "truth" if channels == Channels::All => Kind::Truth,
             _ => return None,
         };
         Some((dev, kind))
@@ -130,17 +148,19 @@ fn decode_into(
 fn read_with(
     path: &Path,
     device: Option<&str>,
-    salvage: bool,
-    all_channels: bool,
+    integrity: Integrity,
+    channels: Channels,
 ) -> Result<(Recording, bool), RecordingError> {
     let bytes = std::fs::read(path).map_err(|source| RecordingError::Io {
         path: path.to_owned(),
         source,
     })?;
-    if !salvage && let Some(r) = read_indexed(path, &bytes, device, all_channels)? {
+    if integrity == Integrity::Whole
+        && let Some(r) = read_indexed(path, &bytes, device, channels)?
+    {
         return Ok((r, true));
     }
-    read_linear(path, &bytes, device, salvage, all_channels)
+    read_linear(path, &bytes, device, integrity, channels)
 }
 
 /// Bytes of a DataEnd record: opcode, length, CRC.
@@ -212,7 +232,7 @@ impl Plan {
         path: &Path,
         bytes: &[u8],
         device: Option<&str>,
-        all_channels: bool,
+        channels: Channels,
     ) -> Result<Option<Plan>, RecordingError> {
         let mc = |source| RecordingError::Mcap {
             path: path.to_owned(),
@@ -234,7 +254,7 @@ impl Plan {
             .channels
             .iter()
             .filter_map(|(&id, c)| {
-                let (dev, kind) = Kind::of_topic(&c.topic, all_channels)?;
+                let (dev, kind) = Kind::of_topic(&c.topic, channels)?;
                 Some((id, dev, kind))
             })
             .collect();
@@ -331,9 +351,9 @@ fn read_indexed(
     path: &Path,
     bytes: &[u8],
     device: Option<&str>,
-    all_channels: bool,
+    channels: Channels,
 ) -> Result<Option<Recording>, RecordingError> {
-    let Some(plan) = Plan::of(path, bytes, device, all_channels)? else {
+    let Some(plan) = Plan::of(path, bytes, device, channels)? else {
         return Ok(None);
     };
     let threads = std::thread::available_parallelism()
@@ -425,8 +445,8 @@ pub fn stream_raw(path: &Path, device: Option<&str>) -> Result<RawStream, Record
         source,
     })?;
     let (tx, rx) = std::sync::mpsc::sync_channel(STREAM_AHEAD);
-    let Some(plan) = Plan::of(path, &bytes, device, false)? else {
-        let (rec, _) = read_linear(path, &bytes, device, false, false)?;
+    let Some(plan) = Plan::of(path, &bytes, device, Channels::RawOnly)? else {
+        let (rec, _) = read_linear(path, &bytes, device, Integrity::Whole, Channels::RawOnly)?;
         // the receiver is alive: it is returned below
         let expected = Some(rec.raw.len() as u64);
         let _ = tx.send(Ok(rec.raw));
@@ -483,13 +503,14 @@ fn read_linear(
     path: &Path,
     bytes: &[u8],
     device: Option<&str>,
-    salvage: bool,
-    all_channels: bool,
+    integrity: Integrity,
+    channels: Channels,
 ) -> Result<(Recording, bool), RecordingError> {
     let mc = |source| RecordingError::Mcap {
         path: path.to_owned(),
         source,
     };
+    let salvage = integrity == Integrity::Salvage;
     let options = if salvage {
         Options::ValidateChunkCrcs | Options::IgnoreEndMagic
     } else {
@@ -510,7 +531,7 @@ fn read_linear(
             }
             Err(e) => return Err(mc(e)),
         };
-        let Some((dev, kind)) = Kind::of_topic(&m.channel.topic, all_channels) else {
+        let Some((dev, kind)) = Kind::of_topic(&m.channel.topic, channels) else {
             if is_ros_imu(&m.channel) && *ros_channel.get_or_insert(m.channel.id) == m.channel.id {
                 decode_into(&mut ros, Kind::RosImu, path, &m)?;
             }
@@ -576,8 +597,11 @@ mod tests {
         let path = dir.path().join("many.mcap");
         let raws = write(&path, 6000); // several 256 KiB chunks
         let bytes = std::fs::read(&path).unwrap();
-        let indexed = read_indexed(&path, &bytes, None, true).unwrap().unwrap();
-        let (linear, complete) = read_linear(&path, &bytes, None, false, true).unwrap();
+        let indexed = read_indexed(&path, &bytes, None, Channels::All)
+            .unwrap()
+            .unwrap();
+        let (linear, complete) =
+            read_linear(&path, &bytes, None, Integrity::Whole, Channels::All).unwrap();
         assert!(complete);
         let chunks = Summary::read(&bytes).unwrap().unwrap().chunk_indexes.len();
         assert!(chunks > 2, "only {chunks} chunks");
@@ -589,7 +613,7 @@ mod tests {
         assert_eq!(indexed.truth.len(), 6000);
         assert_eq!(indexed.device.as_deref(), Some("imu0"));
         assert!(
-            read_indexed(&path, &bytes, Some("imu1"), true)
+            read_indexed(&path, &bytes, Some("imu1"), Channels::All)
                 .unwrap()
                 .unwrap()
                 .raw

@@ -8,6 +8,22 @@ use iceoryx2_bb_derive_macros::ZeroCopySend;
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
+/// When counters are taken: while the process runs, or as it stops (their `stopped` field).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Phase {
+    /// The process runs: more counts follow.
+    Running,
+    /// The process stops: these are its final counts.
+    Stopped,
+}
+
+impl Phase {
+    /// The value of the counters' `stopped` field: 1 when stopped, else 0.
+    pub fn stopped_field(self) -> u64 {
+        u64::from(self == Phase::Stopped)
+    }
+}
+
 /// The driver's counters since it started (over every session and reconnection).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("mti.DriverStats.v1")]

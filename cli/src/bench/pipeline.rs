@@ -12,7 +12,7 @@ use mti_schemas::config::ClientConfig;
 use mti_schemas::names::Topic;
 use mti_schemas::time::monotonic_ns;
 use mti_schemas::{FilteredImuSample, RawImuSample};
-use mti_transport::{create_node, iceoryx_config, open_topic};
+use mti_transport::{Delivery, create_node, iceoryx_config, open_topic};
 use std::os::unix::net::UnixDatagram;
 use std::time::{Duration, Instant};
 
@@ -193,12 +193,12 @@ fn wait_subscribers<T: std::fmt::Debug + ZeroCopySend + 'static>(
 /// first receive after the publisher appeared), so a deep queue covers the start.
 const REPLAY_BUFFER: usize = mti_transport::MAX_BUFFER_SIZE;
 
-fn instance_toml(wake: Wake, lossless: bool) -> String {
+fn instance_toml(wake: Wake, delivery: Delivery) -> String {
     let mut t = String::new();
     if wake == Wake::Spin {
         t.push_str("[filter]\nbusy_poll = true\n");
     }
-    if lossless {
+    if delivery == Delivery::Lossless {
         t.push_str(&format!("[client]\nbuffer_size = {REPLAY_BUFFER}\n"));
     }
     t
@@ -247,8 +247,9 @@ struct MtiPipeline {
 }
 
 impl MtiPipeline {
-    fn start(wake: Wake, lossless: bool) -> Result<Self> {
-        let mut inst = Instance::new(&instance_toml(wake, lossless))?;
+    fn start(wake: Wake, delivery: Delivery) -> Result<Self> {
+        let lossless = delivery == Delivery::Lossless;
+        let mut inst = Instance::new(&instance_toml(wake, delivery))?;
         let config = ClientConfig {
             busy_poll: wake == Wake::Spin,
             buffer_size: if lossless {
@@ -300,7 +301,7 @@ impl MtiPipeline {
 }
 
 fn mti_latency(wake: Wake, rate: f64, count: u64, warm: u64) -> Result<Latency> {
-    let mut p = MtiPipeline::start(wake, false)?;
+    let mut p = MtiPipeline::start(wake, Delivery::RealTime)?;
     let pinning = Pinning::apply(wake, p.inst.proc(p.filter).pid())?;
     let (rate_s, count_s) = (rate.to_string(), count.to_string());
     let driver = p.inst.spawn(
@@ -511,7 +512,7 @@ pub fn cpu(kind: Kind, rate: f64, window: Duration) -> Result<Cpu> {
     let rate_s = rate.to_string();
     match kind {
         Kind::Mti => {
-            let mut p = MtiPipeline::start(Wake::Event, false)?;
+            let mut p = MtiPipeline::start(Wake::Event, Delivery::RealTime)?;
             let driver = p
                 .inst
                 .spawn(&sibling("mti-driver")?, &["-q", "--rate", &rate_s])?;
@@ -626,7 +627,7 @@ pub fn replay(kind: Kind, file: &std::path::Path, expected: u64) -> Result<Repla
     let timeout = Duration::from_secs(120);
     match kind {
         Kind::Mti => {
-            let mut p = MtiPipeline::start(Wake::Event, true)?;
+            let mut p = MtiPipeline::start(Wake::Event, Delivery::Lossless)?;
             let f = file.display().to_string();
             let t_spawn = Instant::now();
             let driver = p.inst.spawn(

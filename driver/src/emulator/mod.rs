@@ -199,6 +199,15 @@ pub struct EmulatorStats {
     pub lateness: waker::Lateness,
 }
 
+/// What becomes of the pending frames the host has not read when they are settled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Settle {
+    /// The cable was pulled: they are lost (`unplugged`).
+    Unplug,
+    /// The emulator stops: they are `unread`.
+    Unread,
+}
+
 /// Gap between the two parts of a split write, ns.
 pub const SPLIT_GAP_NS: u64 = 200_000;
 /// How long an unplug waits at most for the host to read what reached its tty, ns.
@@ -286,7 +295,7 @@ impl Emulator {
     fn open_pty(&mut self) -> Result<(), EmulatorError> {
         // frames made while unplugged carry no bytes of any connection: log them now, before
         // this connection's byte counts start from 0 again
-        self.settle_pending(u64::MAX, false)?;
+        self.settle_pending(u64::MAX, Settle::Unread)?;
         let err = |source| EmulatorError::Pty {
             link: self.cfg.link.clone(),
             source,
@@ -333,10 +342,10 @@ impl Emulator {
 
     /// Logs every pending frame: those not read by `upto` get `unplugged` (at an unplug) or
     /// `unread` (at the end).
-    fn settle_pending(&mut self, upto: u64, unplug: bool) -> Result<(), EmulatorError> {
+    fn settle_pending(&mut self, upto: u64, at: Settle) -> Result<(), EmulatorError> {
         while let Some(mut p) = self.pending.pop_front() {
             if p.end > upto {
-                if unplug {
+                if at == Settle::Unplug {
                     if !p.rec.unplugged {
                         self.stats.unplugged += 1;
                     }
@@ -397,7 +406,7 @@ impl Emulator {
             self.stats.unread_at_unplug += queued as u64;
         }
         let upto = self.offered.saturating_sub(queued as u64);
-        self.settle_pending(upto, true)?;
+        self.settle_pending(upto, Settle::Unplug)?;
         self.conn = None;
         let replug_at = (since + (self.cfg.unplug_for * 1e9) as u64).max(now);
         self.plug = Plug::Out { replug_at };
@@ -826,7 +835,7 @@ pub fn run(cfg: EmulatorConfig, stop: &AtomicBool) -> Result<EmulatorStats, Emul
     }
     e.stats.lateness = waker.lateness();
     let upto = e.read_upto();
-    e.settle_pending(upto, false)?;
+    e.settle_pending(upto, Settle::Unread)?;
     if let (Some(l), Some(path)) = (e.log.as_mut(), e.cfg.log_sent.clone()) {
         l.flush()
             .map_err(|source| EmulatorError::Log { path, source })?;

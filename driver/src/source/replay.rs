@@ -45,6 +45,15 @@ impl std::str::FromStr for Speed {
     }
 }
 
+/// How often a replay goes through the recording.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Passes {
+    /// Once, then the source ends.
+    Once,
+    /// Again and again, a new session each pass, until stopped.
+    Loop,
+}
+
 /// Replays the raw samples of a recording. The file is decoded on a background thread while
 /// the first samples are already going out; every sample is kept for the next pass of a loop.
 pub struct ReplaySource {
@@ -53,7 +62,7 @@ pub struct ReplaySource {
     recorded: std::collections::BTreeMap<String, String>,
     from: Option<String>,
     speed: Speed,
-    looping: bool,
+    passes_wanted: Passes,
     index: usize,
     pass_start_ns: u64,
     passes: u64,
@@ -71,7 +80,7 @@ impl ReplaySource {
         path: &Path,
         device: Option<&str>,
         speed: Speed,
-        looping: bool,
+        passes: Passes,
     ) -> Result<Self, SourceError> {
         let stream =
             mti_recording::stream_raw(path, device).map_err(|source| SourceError::Recording {
@@ -79,7 +88,7 @@ impl ReplaySource {
                 source,
             })?;
         let expected = stream.expected().unwrap_or(0);
-        let mut source = Self::new(Vec::new(), speed, looping);
+        let mut source = Self::new(Vec::new(), speed, passes);
         source
             .samples
             .reserve(usize::try_from(expected).unwrap_or(0));
@@ -99,14 +108,14 @@ impl ReplaySource {
     }
 
     /// Replays `samples`.
-    pub fn new(samples: Vec<RawImuSample>, speed: Speed, looping: bool) -> Self {
+    pub fn new(samples: Vec<RawImuSample>, speed: Speed, passes: Passes) -> Self {
         Self {
             samples,
             stream: None,
             recorded: std::collections::BTreeMap::new(),
             from: None,
             speed,
-            looping,
+            passes_wanted: passes,
             index: 0,
             pass_start_ns: 0,
             passes: 0,
@@ -170,7 +179,7 @@ impl Source for ReplaySource {
             self.load_more()?;
         }
         if self.index >= self.samples.len() {
-            if !self.looping || self.samples.is_empty() {
+            if self.passes_wanted == Passes::Once || self.samples.is_empty() {
                 if self.fell_behind > 0 {
                     tracing::info!(
                         fell_behind = self.fell_behind,
@@ -241,7 +250,7 @@ mod tests {
             })
             .collect();
         let stop = AtomicBool::new(false);
-        let mut r = ReplaySource::new(samples, Speed::Max, true);
+        let mut r = ReplaySource::new(samples, Speed::Max, Passes::Loop);
         let got: Vec<_> = (0..7)
             .map(|_| r.next_sample(&stop).unwrap().unwrap())
             .collect();
@@ -253,7 +262,7 @@ mod tests {
             got.iter().map(|s| s.new_session).collect::<Vec<_>>(),
             [false, false, false, true, false, false, true]
         );
-        let mut once = ReplaySource::new(vec![RawImuSample::default()], Speed::Max, false);
+        let mut once = ReplaySource::new(vec![RawImuSample::default()], Speed::Max, Passes::Once);
         assert!(once.next_sample(&stop).unwrap().is_some());
         assert!(once.next_sample(&stop).unwrap().is_none());
     }
@@ -270,7 +279,7 @@ mod tests {
             })
             .collect();
         let stop = AtomicBool::new(false);
-        let mut r = ReplaySource::new(samples, Speed::Factor(1.0), false);
+        let mut r = ReplaySource::new(samples, Speed::Factor(1.0), Passes::Once);
         let mut out = Vec::new();
         while let Some(s) = r.next_sample(&stop).unwrap() {
             out.push(s.raw.recv_ns);
