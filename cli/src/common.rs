@@ -39,9 +39,8 @@ impl Common {
     /// A client of the configured instance and device.
     pub fn client(&self) -> Result<Client> {
         let file = self.file()?;
-        let transport: TransportConfig = file.section("transport")?;
-        let client: ClientConfig = file.section("client")?;
-        client.validate(&file.origin())?;
+        let transport: TransportConfig = file.get()?;
+        let client: ClientConfig = file.get()?;
         Client::with_config(&self.device, &transport, &client)
             .with_context(|| format!("connecting to device {}", self.device))
     }

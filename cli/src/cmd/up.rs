@@ -152,15 +152,12 @@ pub fn run(common: &Common, args: UpArgs) -> Result<()> {
     // Check the whole configuration before starting anything.
     let file = common.file()?;
     let origin = file.origin();
-    let mut driver: DriverConfig = file.section("driver")?;
-    let mut filter: FilterConfig = file.section("filter")?;
-    let client: ClientConfig = file.section("client")?;
-    let _transport: TransportConfig = file.section("transport")?;
     let bridge: mti_bridge::config::BridgeConfig = file.section("bridge")?;
     bridge.validate(&origin)?;
-    driver.validate(&origin)?;
-    filter.validate(&origin)?;
-    client.validate(&origin)?;
+    let mut driver: DriverConfig = file.get()?;
+    let mut filter: FilterConfig = file.get()?;
+    let _client: ClientConfig = file.get()?;
+    let _transport: TransportConfig = file.get()?;
     validate_device(&common.device)?;
     args.driver.apply(&mut driver);
     if let Some(a) = args.algorithm {
