@@ -4,7 +4,8 @@
 //! - [`frame`]: `FA FF MID LEN [EXT] DATA CS` framing, checksum, the streaming
 //!   [`FrameDecoder`] with its resync rule and counters.
 //! - [`mtdata2`]: MTData2 packets (all four precisions, coordinate bits), the decoded
-//!   [`MtData2`] struct and the MTData2 encoder.
+//!   [`MtData2`] struct and the MTData2 encoder, all generated from one table of the data
+//!   types: adding a type is one row (see the [`mtdata2`] module docs).
 //! - [`messages`]: the typed [`Message`] of every MID, both directions.
 //! - `json` (feature `json`): `decode_to_json`, the `mti-driver decode` tool.
 //!

@@ -3,6 +3,19 @@
 //! The low nibble of an XDI is its format: bits 0–1 the precision of float-valued outputs,
 //! bits 2–3 the coordinate system. Types match on `xdi & 0xFFF0`; unknown types are skipped
 //! by their size and kept raw.
+//!
+//! The data types are declared once, in the `data_types!` table of this file: the
+//! [`DataType`] enum, its XDI and name lookups, the [`Layout`], the fields of [`MtData2`],
+//! encoding ([`MtData2::value_of`], [`MtData2::encode`]) and decoding all come from it.
+//! Adding an output type is one row (and its doc line), for example AltitudeEllipsoid:
+//!
+//! ```text
+//! /// AltitudeEllipsoid (0x5020): m above the WGS84 ellipsoid.
+//! AltitudeEllipsoid = 0x5020, "AltitudeEllipsoid", altitude_ellipsoid: Float;
+//! ```
+//!
+//! The kinds are `Float` (one value), `Floats(n)`, `U8`, `U16`, `U32` and `Utc`; a type whose
+//! coordinate bits matter adds `, coord = orientation_coord` (or `velocity_coord`).
 
 use thiserror::Error;
 
@@ -123,49 +136,231 @@ impl CoordSys {
     }
 }
 
-/// The MTData2 output types this codec knows (`docs/xbus.md`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum DataType {
-    /// 0x0810, °C, 1 value.
-    Temperature,
-    /// 0x1010, [`UtcTime`], 12 bytes.
-    UtcTime,
-    /// 0x1020, u16, wraps at 65536.
-    PacketCounter,
-    /// 0x1060, u32 10 kHz ticks, wraps.
-    SampleTimeFine,
-    /// 0x1070, u32 seconds.
-    SampleTimeCoarse,
-    /// 0x2010, w, x, y, z.
-    Quaternion,
-    /// 0x2020, 9 values.
-    RotationMatrix,
-    /// 0x2030, roll, pitch, yaw, degrees.
-    EulerAngles,
-    /// 0x3010, u32 Pa.
-    BaroPressure,
-    /// 0x4010, m/s.
-    DeltaV,
-    /// 0x4020, m/s², sensor frame, gravity included.
-    Acceleration,
-    /// 0x4030, m/s².
-    FreeAcceleration,
-    /// 0x4040, m/s².
-    AccelerationHr,
-    /// 0x8020, rad/s.
-    RateOfTurn,
-    /// 0x8030, quaternion increment (w, x, y, z).
-    DeltaQ,
-    /// 0x8040, rad/s.
-    RateOfTurnHr,
-    /// 0xC020, a.u. (≈1 = earth field).
-    MagneticField,
-    /// 0xD010, m/s.
-    VelocityXyz,
-    /// 0xE010, u8: bits 0–7 of StatusWord.
-    StatusByte,
-    /// 0xE020, u32 status bits.
-    StatusWord,
+/// The MTData2 data types, declared once: each row is
+/// `Variant = XDI, "name in docs/xbus.md", field: Kind [, coord = field]`, where `Kind` is
+/// `Float` (one value), `Floats(n)`, `U8`, `U16`, `U32` or `Utc`, and `coord = …` names the
+/// [`MtData2`] field that takes the XDI's coordinate bits. From this table come the
+/// [`DataType`] enum, [`DataType::ALL`], the XDI and name lookups, the [`Layout`], the fields
+/// of [`MtData2`], [`MtData2::value_of`] (encoding) and the decoding of each packet.
+macro_rules! data_types {
+    ($(
+        $(#[$doc:meta])*
+        $variant:ident = $xdi:literal, $name:literal, $field:ident: $kind:ident $(($n:literal))?
+            $(, coord = $coord:ident)?;
+    )*) => {
+        /// The MTData2 output types this codec knows (`docs/xbus.md`).
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+        pub enum DataType {
+            $( $(#[$doc])* $variant, )*
+        }
+
+        impl DataType {
+            /// Every known type, in XDI order.
+            pub const ALL: [DataType; [$($xdi),*].len()] = [$(DataType::$variant),*];
+
+            /// The type identified by `xdi & 0xFFF0`, if known.
+            pub fn from_xdi(xdi: u16) -> Option<Self> {
+                match xdi & 0xFFF0 {
+                    $( $xdi => Some(DataType::$variant), )*
+                    _ => None,
+                }
+            }
+
+            /// The XDI of this type with format nibble 0 (float32, ENU).
+            pub fn base_xdi(self) -> u16 {
+                match self {
+                    $( DataType::$variant => $xdi, )*
+                }
+            }
+
+            /// The name exactly as in `docs/xbus.md` (used as the JSON key of the decode tool).
+            pub fn name(self) -> &'static str {
+                match self {
+                    $( DataType::$variant => $name, )*
+                }
+            }
+
+            /// How the data is laid out.
+            pub fn layout(self) -> Layout {
+                match self {
+                    $( DataType::$variant => layout_of!($kind $(($n))?), )*
+                }
+            }
+        }
+
+        /// A decoded MTData2 message. Float outputs are converted to f64 whatever their wire
+        /// precision; `None` means the output was absent.
+        #[derive(Debug, Clone, PartialEq, Default)]
+        pub struct MtData2 {
+            $( $(#[$doc])* pub $field: field_of!($kind $(($n))?), )*
+            /// Coordinate system of the orientation outputs (quaternion, matrix, Euler angles).
+            pub orientation_coord: Option<CoordSys>,
+            /// Coordinate system of VelocityXYZ.
+            pub velocity_coord: Option<CoordSys>,
+            /// Packets of unknown types, in wire order.
+            pub unknown: Vec<RawPacket>,
+        }
+
+        impl MtData2 {
+            /// The value this struct holds for `ty`, as an encodable [`PacketValue`].
+            pub fn value_of(&self, ty: DataType) -> Option<PacketValue<'_>> {
+                match ty {
+                    $( DataType::$variant => value_of!($kind $(($n))?, self.$field), )*
+                }
+            }
+
+            /// Stores the packet `p` of the known type `ty` (its data checked against the
+            /// type's layout and the XDI's precision).
+            fn store(&mut self, ty: DataType, p: &Packet<'_>) -> Result<(), MtData2Error> {
+                let (d, prec) = (p.data, p.xdi.precision());
+                let mismatch = || MtData2Error::SizeMismatch {
+                    xdi: p.xdi.0,
+                    name: ty.name(),
+                    expected: ty.data_size(prec),
+                    actual: d.len(),
+                };
+                match ty {
+                    $( DataType::$variant => {
+                        self.$field = Some(decode_of!($kind $(($n))?, d, prec, mismatch));
+                        $( self.$coord = Some(p.xdi.coord_sys()); )?
+                    } )*
+                }
+                Ok(())
+            }
+        }
+    };
+}
+
+/// The [`Layout`] of a table kind.
+macro_rules! layout_of {
+    (Float) => {
+        Layout::Floats(1)
+    };
+    (Floats($n:literal)) => {
+        Layout::Floats($n)
+    };
+    (U8) => {
+        Layout::U8
+    };
+    (U16) => {
+        Layout::U16
+    };
+    (U32) => {
+        Layout::U32
+    };
+    (Utc) => {
+        Layout::Utc
+    };
+}
+
+/// The [`MtData2`] field type of a table kind.
+macro_rules! field_of {
+    (Float) => { Option<f64> };
+    (Floats($n:literal)) => { Option<[f64; $n]> };
+    (U8) => { Option<u8> };
+    (U16) => { Option<u16> };
+    (U32) => { Option<u32> };
+    (Utc) => { Option<UtcTime> };
+}
+
+/// The [`PacketValue`] of a field of a table kind.
+macro_rules! value_of {
+    (Float, $v:expr) => {
+        $v.as_ref()
+            .map(|t| PacketValue::Floats(std::slice::from_ref(t)))
+    };
+    (Floats($n:literal), $v:expr) => {
+        $v.as_ref().map(|a| PacketValue::Floats(a))
+    };
+    (U8, $v:expr) => {
+        $v.map(PacketValue::U8)
+    };
+    (U16, $v:expr) => {
+        $v.map(PacketValue::U16)
+    };
+    (U32, $v:expr) => {
+        $v.map(PacketValue::U32)
+    };
+    (Utc, $v:expr) => {
+        $v.map(PacketValue::Utc)
+    };
+}
+
+/// Decodes the data `$d` of a table kind (returns the size mismatch from the enclosing
+/// function when it does not fit).
+macro_rules! decode_of {
+    (Float, $d:ident, $prec:ident, $mismatch:ident) => {{
+        let [t] = floats::<1>($d, $prec).ok_or_else($mismatch)?;
+        t
+    }};
+    (Floats($n:literal), $d:ident, $prec:ident, $mismatch:ident) => {
+        floats::<$n>($d, $prec).ok_or_else($mismatch)?
+    };
+    (U8, $d:ident, $prec:ident, $mismatch:ident) => {
+        match *$d {
+            [b] => b,
+            _ => return Err($mismatch()),
+        }
+    };
+    (U16, $d:ident, $prec:ident, $mismatch:ident) => {
+        match *$d {
+            [a, b] => u16::from_be_bytes([a, b]),
+            _ => return Err($mismatch()),
+        }
+    };
+    (U32, $d:ident, $prec:ident, $mismatch:ident) => {
+        match *$d {
+            [a, b, c, e] => u32::from_be_bytes([a, b, c, e]),
+            _ => return Err($mismatch()),
+        }
+    };
+    (Utc, $d:ident, $prec:ident, $mismatch:ident) => {{
+        let arr: &[u8; UtcTime::SIZE] = $d.try_into().map_err(|_| $mismatch())?;
+        UtcTime::from_bytes(arr)
+    }};
+}
+
+data_types! {
+    /// Temperature (0x0810): °C.
+    Temperature = 0x0810, "Temperature", temperature: Float;
+    /// UtcTime (0x1010): [`UtcTime`], 12 bytes.
+    UtcTime = 0x1010, "UtcTime", utc_time: Utc;
+    /// PacketCounter (0x1020): u16, wraps at 65536.
+    PacketCounter = 0x1020, "PacketCounter", packet_counter: U16;
+    /// SampleTimeFine (0x1060): u32 ticks of 10 kHz (100 µs), wraps.
+    SampleTimeFine = 0x1060, "SampleTimeFine", sample_time_fine: U32;
+    /// SampleTimeCoarse (0x1070): u32 seconds.
+    SampleTimeCoarse = 0x1070, "SampleTimeCoarse", sample_time_coarse: U32;
+    /// Quaternion (0x2010): w, x, y, z (unitless).
+    Quaternion = 0x2010, "Quaternion", quaternion: Floats(4), coord = orientation_coord;
+    /// RotationMatrix (0x2020): 9 values (unitless), in wire order.
+    RotationMatrix = 0x2020, "RotationMatrix", rotation_matrix: Floats(9), coord = orientation_coord;
+    /// EulerAngles (0x2030): roll, pitch, yaw in degrees.
+    EulerAngles = 0x2030, "EulerAngles", euler_angles: Floats(3), coord = orientation_coord;
+    /// BaroPressure (0x3010): u32 Pa.
+    BaroPressure = 0x3010, "BaroPressure", baro_pressure: U32;
+    /// DeltaV (0x4010): x, y, z in m/s.
+    DeltaV = 0x4010, "DeltaV", delta_v: Floats(3);
+    /// Acceleration (0x4020): x, y, z in m/s², sensor frame, gravity included.
+    Acceleration = 0x4020, "Acceleration", acceleration: Floats(3);
+    /// FreeAcceleration (0x4030): x, y, z in m/s².
+    FreeAcceleration = 0x4030, "FreeAcceleration", free_acceleration: Floats(3);
+    /// AccelerationHR (0x4040): x, y, z in m/s².
+    AccelerationHr = 0x4040, "AccelerationHR", acceleration_hr: Floats(3);
+    /// RateOfTurn (0x8020): x, y, z in rad/s.
+    RateOfTurn = 0x8020, "RateOfTurn", rate_of_turn: Floats(3);
+    /// DeltaQ (0x8030): quaternion increment w, x, y, z (unitless).
+    DeltaQ = 0x8030, "DeltaQ", delta_q: Floats(4);
+    /// RateOfTurnHR (0x8040): x, y, z in rad/s.
+    RateOfTurnHr = 0x8040, "RateOfTurnHR", rate_of_turn_hr: Floats(3);
+    /// MagneticField (0xC020): x, y, z in arbitrary units (≈1 = earth field).
+    MagneticField = 0xC020, "MagneticField", magnetic_field: Floats(3);
+    /// VelocityXYZ (0xD010): x, y, z in m/s.
+    VelocityXyz = 0xD010, "VelocityXYZ", velocity_xyz: Floats(3), coord = velocity_coord;
+    /// StatusByte (0xE010): bits 0–7 of StatusWord.
+    StatusByte = 0xE010, "StatusByte", status_byte: U8;
+    /// StatusWord (0xE020): bit 0 self-test, 1 filter valid, 2 GNSS fix, 8–16 clipping.
+    StatusWord = 0xE020, "StatusWord", status_word: U32;
 }
 
 /// How the data of a [`DataType`] is laid out.
@@ -184,135 +379,9 @@ pub enum Layout {
 }
 
 impl DataType {
-    /// Every known type, in XDI order.
-    pub const ALL: [DataType; 20] = [
-        DataType::Temperature,
-        DataType::UtcTime,
-        DataType::PacketCounter,
-        DataType::SampleTimeFine,
-        DataType::SampleTimeCoarse,
-        DataType::Quaternion,
-        DataType::RotationMatrix,
-        DataType::EulerAngles,
-        DataType::BaroPressure,
-        DataType::DeltaV,
-        DataType::Acceleration,
-        DataType::FreeAcceleration,
-        DataType::AccelerationHr,
-        DataType::RateOfTurn,
-        DataType::DeltaQ,
-        DataType::RateOfTurnHr,
-        DataType::MagneticField,
-        DataType::VelocityXyz,
-        DataType::StatusByte,
-        DataType::StatusWord,
-    ];
-
-    /// The type identified by `xdi & 0xFFF0`, if known.
-    pub fn from_xdi(xdi: u16) -> Option<Self> {
-        Some(match xdi & 0xFFF0 {
-            0x0810 => DataType::Temperature,
-            0x1010 => DataType::UtcTime,
-            0x1020 => DataType::PacketCounter,
-            0x1060 => DataType::SampleTimeFine,
-            0x1070 => DataType::SampleTimeCoarse,
-            0x2010 => DataType::Quaternion,
-            0x2020 => DataType::RotationMatrix,
-            0x2030 => DataType::EulerAngles,
-            0x3010 => DataType::BaroPressure,
-            0x4010 => DataType::DeltaV,
-            0x4020 => DataType::Acceleration,
-            0x4030 => DataType::FreeAcceleration,
-            0x4040 => DataType::AccelerationHr,
-            0x8020 => DataType::RateOfTurn,
-            0x8030 => DataType::DeltaQ,
-            0x8040 => DataType::RateOfTurnHr,
-            0xC020 => DataType::MagneticField,
-            0xD010 => DataType::VelocityXyz,
-            0xE010 => DataType::StatusByte,
-            0xE020 => DataType::StatusWord,
-            _ => return None,
-        })
-    }
-
-    /// The XDI of this type with format nibble 0 (float32, ENU).
-    pub fn base_xdi(self) -> u16 {
-        match self {
-            DataType::Temperature => 0x0810,
-            DataType::UtcTime => 0x1010,
-            DataType::PacketCounter => 0x1020,
-            DataType::SampleTimeFine => 0x1060,
-            DataType::SampleTimeCoarse => 0x1070,
-            DataType::Quaternion => 0x2010,
-            DataType::RotationMatrix => 0x2020,
-            DataType::EulerAngles => 0x2030,
-            DataType::BaroPressure => 0x3010,
-            DataType::DeltaV => 0x4010,
-            DataType::Acceleration => 0x4020,
-            DataType::FreeAcceleration => 0x4030,
-            DataType::AccelerationHr => 0x4040,
-            DataType::RateOfTurn => 0x8020,
-            DataType::DeltaQ => 0x8030,
-            DataType::RateOfTurnHr => 0x8040,
-            DataType::MagneticField => 0xC020,
-            DataType::VelocityXyz => 0xD010,
-            DataType::StatusByte => 0xE010,
-            DataType::StatusWord => 0xE020,
-        }
-    }
-
-    /// The name exactly as in `docs/xbus.md` (used as the JSON key of the decode tool).
-    pub fn name(self) -> &'static str {
-        match self {
-            DataType::Temperature => "Temperature",
-            DataType::UtcTime => "UtcTime",
-            DataType::PacketCounter => "PacketCounter",
-            DataType::SampleTimeFine => "SampleTimeFine",
-            DataType::SampleTimeCoarse => "SampleTimeCoarse",
-            DataType::Quaternion => "Quaternion",
-            DataType::RotationMatrix => "RotationMatrix",
-            DataType::EulerAngles => "EulerAngles",
-            DataType::BaroPressure => "BaroPressure",
-            DataType::DeltaV => "DeltaV",
-            DataType::Acceleration => "Acceleration",
-            DataType::FreeAcceleration => "FreeAcceleration",
-            DataType::AccelerationHr => "AccelerationHR",
-            DataType::RateOfTurn => "RateOfTurn",
-            DataType::DeltaQ => "DeltaQ",
-            DataType::RateOfTurnHr => "RateOfTurnHR",
-            DataType::MagneticField => "MagneticField",
-            DataType::VelocityXyz => "VelocityXYZ",
-            DataType::StatusByte => "StatusByte",
-            DataType::StatusWord => "StatusWord",
-        }
-    }
-
     /// The type with this `docs/xbus.md` name.
     pub fn from_name(name: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|t| t.name() == name)
-    }
-
-    /// How the data is laid out.
-    pub fn layout(self) -> Layout {
-        match self {
-            DataType::Temperature => Layout::Floats(1),
-            DataType::UtcTime => Layout::Utc,
-            DataType::PacketCounter => Layout::U16,
-            DataType::SampleTimeFine | DataType::SampleTimeCoarse => Layout::U32,
-            DataType::BaroPressure | DataType::StatusWord => Layout::U32,
-            DataType::StatusByte => Layout::U8,
-            DataType::Quaternion | DataType::DeltaQ => Layout::Floats(4),
-            DataType::RotationMatrix => Layout::Floats(9),
-            DataType::EulerAngles
-            | DataType::DeltaV
-            | DataType::Acceleration
-            | DataType::FreeAcceleration
-            | DataType::AccelerationHr
-            | DataType::RateOfTurn
-            | DataType::RateOfTurnHr
-            | DataType::MagneticField
-            | DataType::VelocityXyz => Layout::Floats(3),
-        }
     }
 
     /// Whether the XDI's precision bits apply (float-valued types).
@@ -761,58 +830,6 @@ pub struct RawPacket {
     pub data: Vec<u8>,
 }
 
-/// A decoded MTData2 message. Float outputs are converted to f64 whatever their wire
-/// precision; `None` means the output was absent.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct MtData2 {
-    /// PacketCounter (0x1020): u16, wraps at 65536.
-    pub packet_counter: Option<u16>,
-    /// SampleTimeFine (0x1060): u32 ticks of 10 kHz (100 µs), wraps.
-    pub sample_time_fine: Option<u32>,
-    /// SampleTimeCoarse (0x1070): u32 seconds.
-    pub sample_time_coarse: Option<u32>,
-    /// UtcTime (0x1010).
-    pub utc_time: Option<UtcTime>,
-    /// Quaternion (0x2010): w, x, y, z (unitless).
-    pub quaternion: Option<[f64; 4]>,
-    /// RotationMatrix (0x2020): 9 values (unitless), in wire order.
-    pub rotation_matrix: Option<[f64; 9]>,
-    /// EulerAngles (0x2030): roll, pitch, yaw in degrees.
-    pub euler_angles: Option<[f64; 3]>,
-    /// Coordinate system of the orientation outputs (quaternion, matrix, Euler angles).
-    pub orientation_coord: Option<CoordSys>,
-    /// Acceleration (0x4020): x, y, z in m/s², sensor frame, gravity included.
-    pub acceleration: Option<[f64; 3]>,
-    /// FreeAcceleration (0x4030): x, y, z in m/s².
-    pub free_acceleration: Option<[f64; 3]>,
-    /// AccelerationHR (0x4040): x, y, z in m/s².
-    pub acceleration_hr: Option<[f64; 3]>,
-    /// DeltaV (0x4010): x, y, z in m/s.
-    pub delta_v: Option<[f64; 3]>,
-    /// RateOfTurn (0x8020): x, y, z in rad/s.
-    pub rate_of_turn: Option<[f64; 3]>,
-    /// RateOfTurnHR (0x8040): x, y, z in rad/s.
-    pub rate_of_turn_hr: Option<[f64; 3]>,
-    /// DeltaQ (0x8030): quaternion increment w, x, y, z (unitless).
-    pub delta_q: Option<[f64; 4]>,
-    /// MagneticField (0xC020): x, y, z in arbitrary units (≈1 = earth field).
-    pub magnetic_field: Option<[f64; 3]>,
-    /// Temperature (0x0810): °C.
-    pub temperature: Option<f64>,
-    /// BaroPressure (0x3010): Pa.
-    pub baro_pressure: Option<u32>,
-    /// VelocityXYZ (0xD010): x, y, z in m/s.
-    pub velocity_xyz: Option<[f64; 3]>,
-    /// Coordinate system of VelocityXYZ.
-    pub velocity_coord: Option<CoordSys>,
-    /// StatusByte (0xE010): bits 0–7 of StatusWord.
-    pub status_byte: Option<u8>,
-    /// StatusWord (0xE020): bit 0 self-test, 1 filter valid, 2 GNSS fix, 8–16 clipping.
-    pub status_word: Option<u32>,
-    /// Packets of unknown types, in wire order.
-    pub unknown: Vec<RawPacket>,
-}
-
 /// A value to encode into one MTData2 packet.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum PacketValue<'a> {
@@ -945,36 +962,6 @@ pub fn encode_mtdata2(
 }
 
 impl MtData2 {
-    /// The value this struct holds for `ty`, as an encodable [`PacketValue`].
-    pub fn value_of(&self, ty: DataType) -> Option<PacketValue<'_>> {
-        use std::slice::from_ref;
-        fn f(a: &[f64]) -> PacketValue<'_> {
-            PacketValue::Floats(a)
-        }
-        match ty {
-            DataType::PacketCounter => self.packet_counter.map(PacketValue::U16),
-            DataType::SampleTimeFine => self.sample_time_fine.map(PacketValue::U32),
-            DataType::SampleTimeCoarse => self.sample_time_coarse.map(PacketValue::U32),
-            DataType::BaroPressure => self.baro_pressure.map(PacketValue::U32),
-            DataType::StatusWord => self.status_word.map(PacketValue::U32),
-            DataType::StatusByte => self.status_byte.map(PacketValue::U8),
-            DataType::UtcTime => self.utc_time.map(PacketValue::Utc),
-            DataType::Temperature => self.temperature.as_ref().map(|t| f(from_ref(t))),
-            DataType::Quaternion => self.quaternion.as_ref().map(|a| f(a)),
-            DataType::RotationMatrix => self.rotation_matrix.as_ref().map(|a| f(a)),
-            DataType::EulerAngles => self.euler_angles.as_ref().map(|a| f(a)),
-            DataType::DeltaV => self.delta_v.as_ref().map(|a| f(a)),
-            DataType::Acceleration => self.acceleration.as_ref().map(|a| f(a)),
-            DataType::FreeAcceleration => self.free_acceleration.as_ref().map(|a| f(a)),
-            DataType::AccelerationHr => self.acceleration_hr.as_ref().map(|a| f(a)),
-            DataType::RateOfTurn => self.rate_of_turn.as_ref().map(|a| f(a)),
-            DataType::DeltaQ => self.delta_q.as_ref().map(|a| f(a)),
-            DataType::RateOfTurnHr => self.rate_of_turn_hr.as_ref().map(|a| f(a)),
-            DataType::MagneticField => self.magnetic_field.as_ref().map(|a| f(a)),
-            DataType::VelocityXyz => self.velocity_xyz.as_ref().map(|a| f(a)),
-        }
-    }
-
     /// Appends the MTData2 payload holding the outputs `xdis`, in that order and in each XDI's
     /// precision, taking the values from this struct (unknown XDIs from
     /// [`unknown`](Self::unknown)). This is how an emulator produces exactly the configured
@@ -1031,87 +1018,67 @@ impl MtData2 {
     }
 
     fn decode_packets(&mut self, payload: &[u8]) -> Result<(), MtData2Error> {
-        let m = self;
         for p in packets(payload) {
             let p = p?;
-            let Some(ty) = p.xdi.data_type() else {
-                m.unknown.push(RawPacket {
+            match p.xdi.data_type() {
+                Some(ty) => self.store(ty, &p)?,
+                None => self.unknown.push(RawPacket {
                     xdi: p.xdi,
                     data: p.data.to_vec(),
-                });
-                continue;
-            };
-            let d = p.data;
-            let prec = p.xdi.precision();
-            let mismatch = || MtData2Error::SizeMismatch {
-                xdi: p.xdi.0,
-                name: ty.name(),
-                expected: ty.data_size(prec),
-                actual: d.len(),
-            };
-            let u32_of = || match *d {
-                [a, b, c, e] => Ok(u32::from_be_bytes([a, b, c, e])),
-                _ => Err(mismatch()),
-            };
-            match ty {
-                DataType::PacketCounter => match *d {
-                    [a, b] => m.packet_counter = Some(u16::from_be_bytes([a, b])),
-                    _ => return Err(mismatch()),
-                },
-                DataType::StatusByte => match *d {
-                    [b] => m.status_byte = Some(b),
-                    _ => return Err(mismatch()),
-                },
-                DataType::SampleTimeFine => m.sample_time_fine = Some(u32_of()?),
-                DataType::SampleTimeCoarse => m.sample_time_coarse = Some(u32_of()?),
-                DataType::BaroPressure => m.baro_pressure = Some(u32_of()?),
-                DataType::StatusWord => m.status_word = Some(u32_of()?),
-                DataType::UtcTime => {
-                    let arr: &[u8; 12] = d.try_into().map_err(|_| mismatch())?;
-                    m.utc_time = Some(UtcTime::from_bytes(arr));
-                }
-                DataType::Temperature => {
-                    let [t] = floats::<1>(d, prec).ok_or_else(mismatch)?;
-                    m.temperature = Some(t);
-                }
-                DataType::Quaternion => {
-                    m.quaternion = Some(floats(d, prec).ok_or_else(mismatch)?);
-                    m.orientation_coord = Some(p.xdi.coord_sys());
-                }
-                DataType::RotationMatrix => {
-                    m.rotation_matrix = Some(floats(d, prec).ok_or_else(mismatch)?);
-                    m.orientation_coord = Some(p.xdi.coord_sys());
-                }
-                DataType::EulerAngles => {
-                    m.euler_angles = Some(floats(d, prec).ok_or_else(mismatch)?);
-                    m.orientation_coord = Some(p.xdi.coord_sys());
-                }
-                DataType::VelocityXyz => {
-                    m.velocity_xyz = Some(floats(d, prec).ok_or_else(mismatch)?);
-                    m.velocity_coord = Some(p.xdi.coord_sys());
-                }
-                DataType::DeltaV => m.delta_v = Some(floats(d, prec).ok_or_else(mismatch)?),
-                DataType::Acceleration => {
-                    m.acceleration = Some(floats(d, prec).ok_or_else(mismatch)?);
-                }
-                DataType::FreeAcceleration => {
-                    m.free_acceleration = Some(floats(d, prec).ok_or_else(mismatch)?);
-                }
-                DataType::AccelerationHr => {
-                    m.acceleration_hr = Some(floats(d, prec).ok_or_else(mismatch)?);
-                }
-                DataType::RateOfTurn => {
-                    m.rate_of_turn = Some(floats(d, prec).ok_or_else(mismatch)?);
-                }
-                DataType::DeltaQ => m.delta_q = Some(floats(d, prec).ok_or_else(mismatch)?),
-                DataType::RateOfTurnHr => {
-                    m.rate_of_turn_hr = Some(floats(d, prec).ok_or_else(mismatch)?);
-                }
-                DataType::MagneticField => {
-                    m.magnetic_field = Some(floats(d, prec).ok_or_else(mismatch)?);
-                }
+                }),
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every row of the table: its XDI and name find it, and a packet of its layout in each
+    /// precision decodes into its field and encodes back to the same bytes.
+    #[test]
+    fn every_row_of_the_table_round_trips() {
+        assert_eq!(DataType::ALL.len(), 20);
+        for ty in DataType::ALL {
+            assert_eq!(DataType::from_xdi(ty.base_xdi() | 0x000F), Some(ty));
+            assert_eq!(DataType::from_name(ty.name()), Some(ty));
+            let precisions: &[Precision] = if ty.is_float() {
+                &[
+                    Precision::Float32,
+                    Precision::Fp1220,
+                    Precision::Fp1632,
+                    Precision::Float64,
+                ]
+            } else {
+                &[Precision::Float32]
+            };
+            for &p in precisions {
+                let xdi = Xdi::new(ty, p, CoordSys::Ned);
+                // data of the right size: bytes 1, 2, 3, … (a valid UtcTime is not needed)
+                let data: Vec<u8> = (1..=ty.data_size(p)).map(|b| b as u8).collect();
+                let mut payload = Vec::new();
+                encode_packet(xdi, &PacketValue::Raw(&data), &mut payload).unwrap();
+                let m = MtData2::decode(&payload).unwrap();
+                let v = m
+                    .value_of(ty)
+                    .unwrap_or_else(|| panic!("{ty:?} not stored"));
+                let mut again = Vec::new();
+                encode_packet(xdi, &v, &mut again).unwrap();
+                // every precision's values are exact in f64, so the bytes come back
+                assert_eq!(again, payload, "{ty:?} {p:?}");
+                let short = &payload[..payload.len() - 1];
+                let mut cut = short.to_vec();
+                cut[2] -= 1; // the size byte, one less
+                assert!(
+                    matches!(
+                        MtData2::decode(&cut),
+                        Err(MtData2Error::SizeMismatch { .. })
+                    ),
+                    "{ty:?}"
+                );
+            }
+        }
     }
 }
