@@ -1,4 +1,11 @@
 //! Typed Xbus messages (every MID of `docs/xbus.md`), decoded from and encoded to frames.
+//!
+//! The messages are declared once, in the `messages!` table of this file: the [`mid`]
+//! constants, [`mid_name`], [`Message::mid`] and the variants of the messages without payload
+//! (with their decoding and encoding) come from its rows. A message without payload is one
+//! row, e.g. `RUN_SELF_TEST = 0x24, "RunSelfTest", empty RunSelfTest;`; one with a
+//! payload is a row with its variant's pattern, the variant, and its payload codec in
+//! [`Message::decode`] and [`Message::encode_payload`].
 
 use std::fmt;
 
@@ -6,54 +13,6 @@ use thiserror::Error;
 
 use super::frame::{Frame, FrameError, encode_frame};
 use super::mtdata2::{DataType, MtData2, MtData2EncodeError, MtData2Error, Xdi};
-
-/// Message identifiers.
-pub mod mid {
-    /// ReqDID: request the device id (host → device).
-    pub const REQ_DID: u8 = 0x00;
-    /// DeviceID: u32 device id (device → host).
-    pub const DEVICE_ID: u8 = 0x01;
-    /// GoToMeasurement (host → device).
-    pub const GO_TO_MEASUREMENT: u8 = 0x10;
-    /// GoToMeasurementAck (device → host).
-    pub const GO_TO_MEASUREMENT_ACK: u8 = 0x11;
-    /// ReqFWRev: request the firmware revision.
-    pub const REQ_FW_REV: u8 = 0x12;
-    /// FirmwareRev: 3 or 11 bytes.
-    pub const FIRMWARE_REV: u8 = 0x13;
-    /// ReqBaudrate (empty) / SetBaudrate (1 byte code).
-    pub const SET_BAUDRATE: u8 = 0x18;
-    /// Reply to Req/SetBaudrate: the current code, or empty for a set.
-    pub const SET_BAUDRATE_ACK: u8 = 0x19;
-    /// ReqConfiguration.
-    pub const REQ_CONFIGURATION: u8 = 0x0C;
-    /// Configuration: 118 bytes.
-    pub const CONFIGURATION: u8 = 0x0D;
-    /// ReqProductCode.
-    pub const REQ_PRODUCT_CODE: u8 = 0x1C;
-    /// ProductCode: ASCII, space padded.
-    pub const PRODUCT_CODE: u8 = 0x1D;
-    /// GoToConfig (host → device).
-    pub const GO_TO_CONFIG: u8 = 0x30;
-    /// GoToConfigAck (device → host).
-    pub const GO_TO_CONFIG_ACK: u8 = 0x31;
-    /// MTData2: the samples.
-    pub const MT_DATA2: u8 = 0x36;
-    /// WakeUp (device → host, after power-up or Reset).
-    pub const WAKE_UP: u8 = 0x3E;
-    /// WakeUpAck (host → device): keeps the device in config state.
-    pub const WAKE_UP_ACK: u8 = 0x3F;
-    /// Reset (host → device).
-    pub const RESET: u8 = 0x40;
-    /// ResetAck (device → host).
-    pub const RESET_ACK: u8 = 0x41;
-    /// Error: 1 byte code (+ optional detail).
-    pub const ERROR: u8 = 0x42;
-    /// ReqOutputConfiguration (empty) / SetOutputConfiguration (list).
-    pub const SET_OUTPUT_CONFIGURATION: u8 = 0xC0;
-    /// OutputConfiguration: what the device applied.
-    pub const SET_OUTPUT_CONFIGURATION_ACK: u8 = 0xC1;
-}
 
 /// A device id. Bits 20–23 are the series (0x6 for the MTi-10 series), bits 24–27 the type.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -389,103 +348,167 @@ pub enum MessageError {
     },
 }
 
-/// A typed Xbus message.
-// MTData2 stays inline: decoding the sample stream through `Message` must not allocate.
-#[allow(clippy::large_enum_variant)]
-#[derive(Debug, Clone, PartialEq)]
-pub enum Message {
-    /// 0x00, empty.
-    ReqDid,
-    /// 0x01.
-    DeviceId(DeviceId),
-    /// 0x1C, empty.
-    ReqProductCode,
-    /// 0x1D: the product code, trailing spaces and NULs removed (padded to 20 bytes with
-    /// spaces when encoded).
-    ProductCode(String),
-    /// 0x12, empty.
-    ReqFwRev,
-    /// 0x13.
-    FirmwareRev(FirmwareRev),
-    /// 0x30, empty.
-    GoToConfig,
-    /// 0x31, empty.
-    GoToConfigAck,
-    /// 0x10, empty.
-    GoToMeasurement,
-    /// 0x11, empty.
-    GoToMeasurementAck,
-    /// 0x40, empty: the device reboots and sends WakeUp.
-    Reset,
-    /// 0x41, empty.
-    ResetAck,
-    /// 0x3E, empty (device → host).
-    WakeUp,
-    /// 0x3F, empty (host → device).
-    WakeUpAck,
-    /// 0x18, empty: ask the current baud rate.
-    ReqBaudrate,
-    /// 0x18, 1 byte: set the baud rate (applies after Reset).
-    SetBaudrate(BaudCode),
-    /// 0x19: `Some(code)` answers ReqBaudrate, `None` acknowledges SetBaudrate.
-    BaudrateAck(Option<BaudCode>),
-    /// 0xC0, empty: ask the output configuration.
-    ReqOutputConfiguration,
-    /// 0xC0, 1–32 outputs.
-    SetOutputConfiguration(Vec<OutputSetting>),
-    /// 0xC1: the configuration the device applied.
-    OutputConfiguration(Vec<OutputSetting>),
-    /// 0x0C, empty.
-    ReqConfiguration,
-    /// 0x0D.
-    Configuration(Configuration),
-    /// 0x42.
-    Error {
-        /// The code.
-        code: ErrorCode,
-        /// Bytes after the code (e.g. the detail of a DeviceError), usually empty.
-        detail: Vec<u8>,
-    },
-    /// 0x36. Encoded with the outputs present in float32, ENU, in XDI order, then the unknown
-    /// packets; use [`MtData2::encode`] to choose outputs and precisions.
-    MtData2(MtData2),
-    /// Any other MID.
-    Unknown {
-        /// MID.
-        mid: u8,
-        /// Payload.
-        payload: Vec<u8>,
-    },
+/// The Xbus messages, declared once: each row is `CONST = MID, "name", …` and either
+/// `empty Variant` (a message without payload: its [`Message`] variant, decoding and encoding
+/// come from the row) or `[patterns]` (the [`Message`] variants carrying this MID, whose
+/// payload codec is written out in [`Message::decode`] and [`Message::encode_payload`]). From
+/// this table come the [`mid`] constants, [`mid_name`], [`Message::mid`], the empty variants
+/// of [`Message`] and their codec; the variants with a payload are given after the rows.
+macro_rules! messages {
+    (
+        rows {$(
+            $(#[$doc:meta])*
+            $konst:ident = $value:literal, $name:literal,
+                $( [$($pat:pat),+] )? $( empty $empty:ident )?;
+        )*}
+        payload_variants { $($variants:tt)* }
+    ) => {
+        /// Message identifiers.
+        pub mod mid {
+            $( $(#[$doc])* pub const $konst: u8 = $value; )*
+        }
+
+        /// A typed Xbus message.
+        // MTData2 stays inline: decoding the sample stream through `Message` must not
+        // allocate.
+        #[allow(clippy::large_enum_variant)]
+        #[derive(Debug, Clone, PartialEq)]
+        pub enum Message {
+            $( $(
+                #[doc = concat!($name, " (MID ", stringify!($value), "), no payload.")]
+                $empty,
+            )? )*
+            $($variants)*
+        }
+
+        /// The name of a MID as used by the decode tool, `None` for unknown MIDs. MIDs shared
+        /// by a request and a set (0x18, 0xC0) are named by their payload in
+        /// [`Message::name`].
+        pub fn mid_name(m: u8) -> Option<&'static str> {
+            match m {
+                $( mid::$konst => Some($name), )*
+                _ => None,
+            }
+        }
+
+        impl Message {
+            /// The MID of this message.
+            pub fn mid(&self) -> u8 {
+                match self {
+                    $(
+                        $( $( $pat => mid::$konst, )+ )?
+                        $( Message::$empty => mid::$konst, )?
+                    )*
+                    Message::Unknown { mid, .. } => *mid,
+                }
+            }
+
+            /// The message without payload that `mid` identifies, if it is one.
+            fn empty_of(mid: u8) -> Option<Message> {
+                match mid {
+                    $( $( mid::$konst => Some(Message::$empty), )? )*
+                    _ => None,
+                }
+            }
+
+        }
+
+        /// The pattern of the table's messages without payload.
+        macro_rules! empty_messages {
+            () => { $( $( | Message::$empty )? )* };
+        }
+    };
 }
 
-/// The name of a MID as used by the decode tool, `None` for unknown MIDs. MIDs shared by a
-/// request and a set (0x18, 0xC0) are named by their payload in [`Message::name`].
-pub fn mid_name(m: u8) -> Option<&'static str> {
-    Some(match m {
-        mid::REQ_DID => "ReqDID",
-        mid::DEVICE_ID => "DeviceID",
-        mid::REQ_PRODUCT_CODE => "ReqProductCode",
-        mid::PRODUCT_CODE => "ProductCode",
-        mid::REQ_FW_REV => "ReqFWRev",
-        mid::FIRMWARE_REV => "FirmwareRev",
-        mid::GO_TO_CONFIG => "GoToConfig",
-        mid::GO_TO_CONFIG_ACK => "GoToConfigAck",
-        mid::GO_TO_MEASUREMENT => "GoToMeasurement",
-        mid::GO_TO_MEASUREMENT_ACK => "GoToMeasurementAck",
-        mid::RESET => "Reset",
-        mid::RESET_ACK => "ResetAck",
-        mid::WAKE_UP => "WakeUp",
-        mid::WAKE_UP_ACK => "WakeUpAck",
-        mid::SET_BAUDRATE => "SetBaudrate",
-        mid::SET_BAUDRATE_ACK => "SetBaudrateAck",
-        mid::SET_OUTPUT_CONFIGURATION => "SetOutputConfiguration",
-        mid::SET_OUTPUT_CONFIGURATION_ACK => "OutputConfiguration",
-        mid::REQ_CONFIGURATION => "ReqConfiguration",
-        mid::CONFIGURATION => "Configuration",
-        mid::ERROR => "Error",
-        mid::MT_DATA2 => "MTData2",
-        _ => return None,
-    })
+messages! {
+    rows {
+        /// ReqDID: request the device id (host → device), empty.
+        REQ_DID = 0x00, "ReqDID", empty ReqDid;
+        /// DeviceID: u32 device id (device → host).
+        DEVICE_ID = 0x01, "DeviceID", [Message::DeviceId(_)];
+        /// ReqConfiguration, empty.
+        REQ_CONFIGURATION = 0x0C, "ReqConfiguration", empty ReqConfiguration;
+        /// Configuration: 118 bytes.
+        CONFIGURATION = 0x0D, "Configuration", [Message::Configuration(_)];
+        /// GoToMeasurement (host → device), empty.
+        GO_TO_MEASUREMENT = 0x10, "GoToMeasurement", empty GoToMeasurement;
+        /// GoToMeasurementAck (device → host), empty.
+        GO_TO_MEASUREMENT_ACK = 0x11, "GoToMeasurementAck", empty GoToMeasurementAck;
+        /// ReqFWRev: request the firmware revision, empty.
+        REQ_FW_REV = 0x12, "ReqFWRev", empty ReqFwRev;
+        /// FirmwareRev: 3 or 11 bytes.
+        FIRMWARE_REV = 0x13, "FirmwareRev", [Message::FirmwareRev(_)];
+        /// ReqBaudrate (empty) / SetBaudrate (1 byte code).
+        SET_BAUDRATE = 0x18, "SetBaudrate", [Message::ReqBaudrate, Message::SetBaudrate(_)];
+        /// Reply to Req/SetBaudrate: the current code, or empty for a set.
+        SET_BAUDRATE_ACK = 0x19, "SetBaudrateAck", [Message::BaudrateAck(_)];
+        /// ReqProductCode, empty.
+        REQ_PRODUCT_CODE = 0x1C, "ReqProductCode", empty ReqProductCode;
+        /// ProductCode: ASCII, space padded.
+        PRODUCT_CODE = 0x1D, "ProductCode", [Message::ProductCode(_)];
+        /// GoToConfig (host → device), empty.
+        GO_TO_CONFIG = 0x30, "GoToConfig", empty GoToConfig;
+        /// GoToConfigAck (device → host), empty.
+        GO_TO_CONFIG_ACK = 0x31, "GoToConfigAck", empty GoToConfigAck;
+        /// MTData2: the samples.
+        MT_DATA2 = 0x36, "MTData2", [Message::MtData2(_)];
+        /// WakeUp (device → host, after power-up or Reset), empty.
+        WAKE_UP = 0x3E, "WakeUp", empty WakeUp;
+        /// WakeUpAck (host → device): keeps the device in config state; empty.
+        WAKE_UP_ACK = 0x3F, "WakeUpAck", empty WakeUpAck;
+        /// Reset (host → device), empty: the device reboots and sends WakeUp.
+        RESET = 0x40, "Reset", empty Reset;
+        /// ResetAck (device → host), empty.
+        RESET_ACK = 0x41, "ResetAck", empty ResetAck;
+        /// Error: 1 byte code (+ optional detail).
+        ERROR = 0x42, "Error", [Message::Error { .. }];
+        /// ReqOutputConfiguration (empty) / SetOutputConfiguration (list).
+        SET_OUTPUT_CONFIGURATION = 0xC0, "SetOutputConfiguration",
+            [Message::ReqOutputConfiguration, Message::SetOutputConfiguration(_)];
+        /// OutputConfiguration: what the device applied.
+        SET_OUTPUT_CONFIGURATION_ACK = 0xC1, "OutputConfiguration",
+            [Message::OutputConfiguration(_)];
+    }
+    payload_variants {
+        /// 0x01.
+        DeviceId(DeviceId),
+        /// 0x1D: the product code, trailing spaces and NULs removed (padded to 20 bytes with
+        /// spaces when encoded).
+        ProductCode(String),
+        /// 0x13.
+        FirmwareRev(FirmwareRev),
+        /// 0x18, empty: ask the current baud rate.
+        ReqBaudrate,
+        /// 0x18, 1 byte: set the baud rate (applies after Reset).
+        SetBaudrate(BaudCode),
+        /// 0x19: `Some(code)` answers ReqBaudrate, `None` acknowledges SetBaudrate.
+        BaudrateAck(Option<BaudCode>),
+        /// 0xC0, empty: ask the output configuration.
+        ReqOutputConfiguration,
+        /// 0xC0, 1–32 outputs.
+        SetOutputConfiguration(Vec<OutputSetting>),
+        /// 0xC1: the configuration the device applied.
+        OutputConfiguration(Vec<OutputSetting>),
+        /// 0x0D.
+        Configuration(Configuration),
+        /// 0x42.
+        Error {
+            /// The code.
+            code: ErrorCode,
+            /// Bytes after the code (e.g. the detail of a DeviceError), usually empty.
+            detail: Vec<u8>,
+        },
+        /// 0x36. Encoded with the outputs present in float32, ENU, in XDI order, then the
+        /// unknown packets; use [`MtData2::encode`] to choose outputs and precisions.
+        MtData2(MtData2),
+        /// Any other MID.
+        Unknown {
+            /// MID.
+            mid: u8,
+            /// Payload.
+            payload: Vec<u8>,
+        },
+    }
 }
 
 fn be_u16(d: &[u8], at: usize) -> u16 {
@@ -581,19 +604,10 @@ impl Message {
                 Err(bad("0"))
             }
         };
+        if let Some(m) = Message::empty_of(mid) {
+            return empty(m);
+        }
         match mid {
-            mid::REQ_DID => empty(Message::ReqDid),
-            mid::REQ_PRODUCT_CODE => empty(Message::ReqProductCode),
-            mid::REQ_FW_REV => empty(Message::ReqFwRev),
-            mid::GO_TO_CONFIG => empty(Message::GoToConfig),
-            mid::GO_TO_CONFIG_ACK => empty(Message::GoToConfigAck),
-            mid::GO_TO_MEASUREMENT => empty(Message::GoToMeasurement),
-            mid::GO_TO_MEASUREMENT_ACK => empty(Message::GoToMeasurementAck),
-            mid::RESET => empty(Message::Reset),
-            mid::RESET_ACK => empty(Message::ResetAck),
-            mid::WAKE_UP => empty(Message::WakeUp),
-            mid::WAKE_UP_ACK => empty(Message::WakeUpAck),
-            mid::REQ_CONFIGURATION => empty(Message::ReqConfiguration),
             mid::DEVICE_ID => match *payload {
                 [a, b, c, d] => Ok(Message::DeviceId(DeviceId(u32::from_be_bytes([
                     a, b, c, d,
@@ -670,37 +684,6 @@ impl Message {
         Self::decode(frame.mid, frame.payload)
     }
 
-    /// The MID of this message.
-    pub fn mid(&self) -> u8 {
-        match self {
-            Message::ReqDid => mid::REQ_DID,
-            Message::DeviceId(_) => mid::DEVICE_ID,
-            Message::ReqProductCode => mid::REQ_PRODUCT_CODE,
-            Message::ProductCode(_) => mid::PRODUCT_CODE,
-            Message::ReqFwRev => mid::REQ_FW_REV,
-            Message::FirmwareRev(_) => mid::FIRMWARE_REV,
-            Message::GoToConfig => mid::GO_TO_CONFIG,
-            Message::GoToConfigAck => mid::GO_TO_CONFIG_ACK,
-            Message::GoToMeasurement => mid::GO_TO_MEASUREMENT,
-            Message::GoToMeasurementAck => mid::GO_TO_MEASUREMENT_ACK,
-            Message::Reset => mid::RESET,
-            Message::ResetAck => mid::RESET_ACK,
-            Message::WakeUp => mid::WAKE_UP,
-            Message::WakeUpAck => mid::WAKE_UP_ACK,
-            Message::ReqBaudrate | Message::SetBaudrate(_) => mid::SET_BAUDRATE,
-            Message::BaudrateAck(_) => mid::SET_BAUDRATE_ACK,
-            Message::ReqOutputConfiguration | Message::SetOutputConfiguration(_) => {
-                mid::SET_OUTPUT_CONFIGURATION
-            }
-            Message::OutputConfiguration(_) => mid::SET_OUTPUT_CONFIGURATION_ACK,
-            Message::ReqConfiguration => mid::REQ_CONFIGURATION,
-            Message::Configuration(_) => mid::CONFIGURATION,
-            Message::Error { .. } => mid::ERROR,
-            Message::MtData2(_) => mid::MT_DATA2,
-            Message::Unknown { mid, .. } => *mid,
-        }
-    }
-
     /// The name the decode tool prints (`MTData2`, `DeviceID`, `ReqBaudrate`, …).
     pub fn name(&self) -> &'static str {
         match self {
@@ -719,21 +702,9 @@ impl Message {
     /// [`MessageError::MtData2Encode`] for MTData2 values that do not encode.
     pub fn encode_payload(&self, out: &mut Vec<u8>) -> Result<(), MessageError> {
         match self {
-            Message::ReqDid
-            | Message::ReqProductCode
-            | Message::ReqFwRev
-            | Message::GoToConfig
-            | Message::GoToConfigAck
-            | Message::GoToMeasurement
-            | Message::GoToMeasurementAck
-            | Message::Reset
-            | Message::ResetAck
-            | Message::WakeUp
-            | Message::WakeUpAck
-            | Message::ReqBaudrate
-            | Message::BaudrateAck(None)
-            | Message::ReqOutputConfiguration
-            | Message::ReqConfiguration => {}
+            empty_messages!() => {}
+            Message::ReqBaudrate | Message::BaudrateAck(None) | Message::ReqOutputConfiguration => {
+            }
             Message::DeviceId(id) => out.extend_from_slice(&id.0.to_be_bytes()),
             Message::ProductCode(s) => {
                 out.extend_from_slice(s.as_bytes());
@@ -799,16 +770,7 @@ impl Message {
                 let mut xdis: Vec<Xdi> = DataType::ALL
                     .into_iter()
                     .filter(|&t| m.value_of(t).is_some())
-                    .map(|t| {
-                        let coord = match t {
-                            DataType::Quaternion
-                            | DataType::RotationMatrix
-                            | DataType::EulerAngles => m.orientation_coord,
-                            DataType::VelocityXyz => m.velocity_coord,
-                            _ => None,
-                        };
-                        Xdi(Xdi::of(t).0 | coord.map_or(0, |c| c.bits()))
-                    })
+                    .map(|t| Xdi(Xdi::of(t).0 | m.coord_of(t).map_or(0, |c| c.bits())))
                     .collect();
                 xdis.extend(m.unknown.iter().map(|p| p.xdi));
                 m.encode(&xdis, out)?;
@@ -838,5 +800,37 @@ impl Message {
         let mut out = Vec::new();
         self.encode(&mut out)?;
         Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every MID of the table is named, and a message without payload decodes from an empty
+    /// payload, refuses a byte, and encodes back to its MID with nothing.
+    #[test]
+    fn every_row_of_the_table_is_named_and_empty_messages_round_trip() {
+        let mut named = 0;
+        for m in 0..=u8::MAX {
+            let Some(name) = mid_name(m) else { continue };
+            named += 1;
+            if let Some(msg) = Message::empty_of(m) {
+                assert_eq!(Message::decode(m, &[]), Ok(msg.clone()), "{name}");
+                assert!(Message::decode(m, &[0]).is_err(), "{name}");
+                assert_eq!(msg.mid(), m, "{name}");
+                assert_eq!(msg.name(), name);
+                let mut payload = Vec::new();
+                msg.encode_payload(&mut payload).unwrap();
+                assert!(payload.is_empty(), "{name}");
+            }
+        }
+        assert_eq!(named, 22);
+        assert_eq!(mid_name(mid::MT_DATA2), Some("MTData2"));
+        assert_eq!(Message::ReqBaudrate.mid(), mid::SET_BAUDRATE);
+        assert!(matches!(
+            Message::decode(0x99, &[1]),
+            Ok(Message::Unknown { mid: 0x99, .. })
+        ));
     }
 }

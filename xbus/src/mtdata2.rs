@@ -209,6 +209,14 @@ macro_rules! data_types {
                 }
             }
 
+            /// The coordinate system this struct holds for the outputs of `ty` (orientation,
+            /// velocity); `None` for a type without coordinate bits.
+            pub fn coord_of(&self, ty: DataType) -> Option<CoordSys> {
+                match ty {
+                    $( DataType::$variant => None $( .or(self.$coord) )?, )*
+                }
+            }
+
             /// Stores the packet `p` of the known type `ty` (its data checked against the
             /// type's layout and the XDI's precision).
             fn store(&mut self, ty: DataType, p: &Packet<'_>) -> Result<(), MtData2Error> {
