@@ -4,6 +4,7 @@
 
 pub mod control;
 pub mod doctor;
+pub mod handshake;
 pub mod output;
 pub mod port;
 
