@@ -196,7 +196,9 @@ impl SerialSource {
         loop {
             match s.try_connect() {
                 Err(DeviceError::DeviceNotFound { .. }) if Instant::now() < deadline => {
-                    std::thread::sleep(BACKOFF_MIN);
+                    // a random pause (0.5 to 1.5 × BACKOFF_MIN): two drivers that each hold
+                    // the other's device would otherwise retry in lockstep for ever
+                    std::thread::sleep(BACKOFF_MIN.mul_f64(rand::random_range(0.5..1.5)));
                 }
                 r => return r.map(|()| s),
             }
