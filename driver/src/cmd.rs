@@ -3,6 +3,10 @@
 //! `show-config`. The binary parses the command line and calls [`run`]; errors are typed
 //! ([`CmdError`]).
 
+// The doc comments of the command-line types are also their `--help` text, written for a
+// terminal: rustdoc reads `[driver]` as a link and `<device>` as a tag.
+#![allow(rustdoc::broken_intra_doc_links, rustdoc::invalid_html_tags)]
+
 use crate::config::{DriverConfig, DriverOverrides, SourceKind};
 use crate::device::{DeviceError, SetupRequest};
 use crate::emulator::{EmulatorConfig, EmulatorError, SentLogError};

@@ -2,6 +2,10 @@
 //! ([`crate::run::serve`]) or `offline` ([`crate::offline::filter_recording`]). The binary
 //! parses the command line and calls [`run`]; errors are typed ([`CmdError`]).
 
+// The doc comments of the command-line types are also their `--help` text, written for a
+// terminal: rustdoc reads `[driver]` as a link and `<device>` as a tag.
+#![allow(rustdoc::broken_intra_doc_links, rustdoc::invalid_html_tags)]
+
 use crate::config::FilterConfig;
 use crate::offline::{OfflineError, Reading, filter_recording};
 use crate::run::RunError;

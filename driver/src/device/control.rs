@@ -1,6 +1,6 @@
 //! A serial connection to an MTi-10 ([`Connection`]): the port, its frame decoder, and the
 //! configuration handshake run on it — the host's state machine
-//! ([`Handshake`](super::handshake::Handshake): find the baud rate, get into the config state
+//! ([`Handshake`]: find the baud rate, get into the config state
 //! answering the power-up WakeUp, GoToConfig with retries, Reset as the fallback, read the
 //! identity, apply the output configuration, optionally change the baud rate, start the
 //! measurement) fed with what the port reads.
