@@ -40,7 +40,7 @@ impl Section for TransportConfig {
 }
 
 /// The sections a configuration file may have.
-pub const SECTIONS: [&str; 5] = ["driver", "filter", "client", "transport", "bridge"];
+pub const SECTIONS: [&str; 6] = ["driver", "filter", "client", "transport", "bridge", "view"];
 
 /// A loaded configuration file (or none: every section then takes its defaults).
 #[derive(Debug, Clone, Default)]

@@ -9,9 +9,6 @@ use std::process::Command;
 /// Lines a `main.rs` may have.
 const MAX_LINES: usize = 120;
 
-/// Binaries not thinned yet, each with who does it; the lead removes an entry when that lands.
-const PENDING: &[(&str, &str)] = &[("bridge/src/main.rs", "issue 15's helper 16")];
-
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .parent()
@@ -68,13 +65,8 @@ fn every_main_rs_is_at_most_120_lines() {
         let rel = path.strip_prefix(&root).unwrap_or(path);
         let text = std::fs::read_to_string(path).expect("reading a main.rs");
         let lines = text.lines().count();
-        let pending = PENDING.iter().find(|(p, _)| Path::new(p) == rel);
-        eprintln!(
-            "{}: {lines} lines{}",
-            rel.display(),
-            pending.map_or(String::new(), |(_, who)| format!(" (pending: {who})"))
-        );
-        if lines > MAX_LINES && pending.is_none() {
+        eprintln!("{}: {lines} lines", rel.display());
+        if lines > MAX_LINES {
             long.push(format!("{}: {lines} lines", rel.display()));
         }
     }

@@ -154,6 +154,8 @@ pub fn run(common: &Common, args: UpArgs) -> Result<()> {
     let origin = file.origin();
     let bridge: mti_bridge::config::BridgeConfig = file.section("bridge")?;
     bridge.validate(&origin)?;
+    let view: mti_bridge::view::ViewConfig = file.section("view")?;
+    view.validate(&origin)?;
     let mut driver: DriverConfig = file.get()?;
     let mut filter: FilterConfig = file.get()?;
     let _client: ClientConfig = file.get()?;
