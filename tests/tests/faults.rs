@@ -9,7 +9,8 @@
 //!   driver published in its window. What the driver published is witnessed by a subscriber in
 //!   this process that is never killed (queue 4096, read continuously): per session it must see
 //!   `seq` 0, 1, 2, … without a gap, so it holds every sample the driver published, with its
-//!   `publish_ns`; the driver's own `published=` count when it stops at the end must agree.
+//!   `publish_ns`; the driver's own counters (`mti/imu0/stats`, read by the witness) must
+//!   agree: the sessions it announced, and its final `published` count when it stops.
 //! - `a_stuck_consumer_changes_no_rate_and_is_told_its_exact_loss`: driver + filter at 400 Hz,
 //!   a normal client, one that holds the 16 samples of each topic it may borrow and reads
 //!   nothing for 4 s, and one that just reads nothing for 4 s.
@@ -138,6 +139,19 @@ struct Witness {
     sessions: HashMap<u64, SessionTruth>,
     /// Anything that makes the witness not a complete record.
     anomalies: Vec<String>,
+    /// The sessions of the driver's counters (`mti/imu0/stats`), in the order they came.
+    stats_sessions: Vec<u64>,
+    /// The driver's last counters.
+    last_stats: Option<mti_schemas::stats::DriverStats>,
+}
+
+impl Witness {
+    fn see_stats(&mut self, s: mti_schemas::stats::DriverStats) {
+        if self.stats_sessions.last() != Some(&s.session) {
+            self.stats_sessions.push(s.session);
+        }
+        self.last_stats = Some(s);
+    }
 }
 
 /// Subscribes to `raw` with the largest queue and records every sample until `stop`.
@@ -153,9 +167,14 @@ fn run_witness(
     };
     let client = Client::with_config("imu0", &transport, &config)?;
     let mut raw = client.subscribe_raw()?;
+    let stats = client.subscribe_stats()?;
     let _ = up.send(());
     let mut w = Witness::default();
     while !stop.load(Ordering::Relaxed) {
+        // each driver sends its counters as it starts, once a second and as it stops
+        if let Some(s) = stats.latest()? {
+            w.see_stats(s);
+        }
         let Some(s) = raw.recv_timeout(Duration::from_millis(20))? else {
             continue;
         };
@@ -180,6 +199,9 @@ fn run_witness(
         t.publish_ns.push(s.publish_ns);
         current.store(s.session, Ordering::Relaxed);
     }
+    if let Some(s) = stats.latest()? {
+        w.see_stats(s);
+    }
     ensure!(
         raw.stats().backwards == 0,
         "witness saw seq going backwards"
@@ -187,29 +209,9 @@ fn run_witness(
     Ok(w)
 }
 
-/// The sessions the driver logged (`publishing session=…`) and its final `published=` count.
-fn driver_log(up_log: &str) -> (Vec<u64>, Vec<u64>) {
-    let mut sessions = Vec::new();
-    let mut published = Vec::new();
-    for line in up_log.lines().filter(|l| l.contains("mti_driver")) {
-        if line.contains("publishing")
-            && let Some(v) = field(line, "session")
-            && let Ok(s) = u64::from_str_radix(v.trim_matches('"'), 16)
-        {
-            sessions.push(s);
-        }
-        if line.contains("stopped")
-            && let Some(v) = field(line, "published")
-            && let Ok(n) = v.parse()
-        {
-            published.push(n);
-        }
-    }
-    (sessions, published)
-}
-
+/// The value of ` key=` in a log line.
 fn field<'a>(line: &'a str, key: &str) -> Option<&'a str> {
-    let pat = format!("{key}=");
+    let pat = format!("{key}="); // text-ok: left, the dead-node cleanup count has no service yet
     let i = line.find(&pat)? + pat.len();
     line[i..].split_whitespace().next()
 }
@@ -508,6 +510,16 @@ fn random_kill_rounds_recover_within_2_s_and_accounting_is_exact() -> Result<()>
 
     let mut recoveries: Vec<(Role, Duration)> = Vec::new();
     let mut kills: BTreeMap<Role, u64> = BTreeMap::new();
+    // Each child exit must be one of our kills: the pids of the children (from /proc) change
+    // only for the role killed.
+    let children = || {
+        (
+            child_named(up.pid(), "mti-driver"),
+            child_named(up.pid(), "mti-filter"),
+        )
+    };
+    let mut pids = children();
+    let mut other_exits: Vec<String> = Vec::new();
     let result = (|| -> Result<()> {
         for round in 0..rounds {
             std::thread::sleep(
@@ -518,6 +530,12 @@ fn random_kill_rounds_recover_within_2_s_and_accounting_is_exact() -> Result<()>
                 1 => Role::Filter,
                 _ => Role::Client,
             };
+            if children() != pids {
+                other_exits.push(format!(
+                    "round {round}: before the kill, children {:?} != {pids:?}",
+                    children()
+                ));
+            }
             let killed_session = current.load(Ordering::Relaxed);
             let kill_wall = std::time::SystemTime::now();
             let kill_ns = monotonic_ns();
@@ -562,7 +580,8 @@ fn random_kill_rounds_recover_within_2_s_and_accounting_is_exact() -> Result<()>
                     log_time(kill_wall - Duration::from_millis(50)),
                     log_time(kill_wall + took + Duration::from_millis(100)),
                 );
-                for l in up.log_text().lines() {
+                let lines: Vec<String> = up.log_text().lines().map(str::to_owned).collect(); // text-ok: printed on a slow round, not read
+                for l in lines {
                     if l.len() > 27 && l[..27] >= *from && l[..27] <= *to {
                         eprintln!("    | {l}");
                     }
@@ -573,6 +592,17 @@ fn random_kill_rounds_recover_within_2_s_and_accounting_is_exact() -> Result<()>
                     && child_named(up.pid(), "mti-filter").is_some(),
                 "round {round}: mti up does not run both children"
             );
+            let now = children();
+            let (driver_new, filter_new) = (now.0 != pids.0, now.1 != pids.1);
+            if (driver_new, filter_new) != (role == Role::Driver, role == Role::Filter) {
+                other_exits.push(format!(
+                    "round {round}: killed {role:?}, children {pids:?} became {now:?}"
+                ));
+            }
+            pids = now;
+        }
+        if children() != pids {
+            other_exits.push(format!("at the end, children {:?} != {pids:?}", children()));
         }
         Ok(())
     })();
@@ -602,17 +632,22 @@ fn random_kill_rounds_recover_within_2_s_and_accounting_is_exact() -> Result<()>
         "witness: {:#?}",
         truth.anomalies
     );
-    let up_log = up.log_text();
-    let (driver_sessions, driver_published) = driver_log(&up_log);
+    let driver_sessions = &truth.stats_sessions;
     ensure!(
-        driver_sessions == truth.order,
+        *driver_sessions == truth.order,
         "driver sessions {driver_sessions:x?} != witnessed {:x?}",
         truth.order
     );
     let last_session = *truth.order.last().context("no session")?;
+    let last = truth.last_stats.context("the driver sent no counters")?;
     ensure!(
-        driver_published == [truth.sessions[&last_session].publish_ns.len() as u64],
-        "the last driver says published {driver_published:?}, the witness saw {}",
+        last.stopped == 1 && last.session == last_session,
+        "the driver's last counters are not the final ones of the last session: {last:?}"
+    );
+    ensure!(
+        last.published == truth.sessions[&last_session].publish_ns.len() as u64,
+        "the last driver says published {}, the witness saw {}",
+        last.published,
         truth.sessions[&last_session].publish_ns.len()
     );
     ensure!(
@@ -638,17 +673,9 @@ fn random_kill_rounds_recover_within_2_s_and_accounting_is_exact() -> Result<()>
         }
         warnings.extend(bad_lines(&log.warnings.join("\n")));
     }
-    // mti up's own log holds the driver's and the filter's: nothing stale, no error; each
-    // child exit is one of our kills.
+    // mti up's own log holds the driver's and the filter's: nothing stale, no error.
+    let up_log = up.log_text();
     warnings.extend(bad_lines(&up_log));
-    let exits = |name: &str| {
-        up_log
-            .lines()
-            .filter(|l| l.contains("exited") && l.contains(&format!("child=\"{name}\"")))
-            .collect::<Vec<_>>()
-    };
-    let (driver_exits, filter_exits) = (exits("mti-driver"), exits("mti-filter"));
-    let dead_node_notes = up_log.matches("Detected dead node").count();
 
     let mut times: Vec<Duration> = recoveries.iter().map(|r| r.1).collect();
     times.sort();
@@ -690,7 +717,6 @@ fn random_kill_rounds_recover_within_2_s_and_accounting_is_exact() -> Result<()>
             .map(|t| t.publish_ns.len())
             .sum::<usize>()
     );
-    eprintln!("  iceoryx2 dead-node notes in the logs: {dead_node_notes}");
     for l in up_log
         .lines()
         .filter(|l| l.contains("WARN") && !l.contains("exited"))
@@ -701,13 +727,8 @@ fn random_kill_rounds_recover_within_2_s_and_accounting_is_exact() -> Result<()>
     ensure!(acc.failures.is_empty(), "accounting: {:#?}", acc.failures);
     ensure!(warnings.is_empty(), "bad log lines: {warnings:#?}");
     ensure!(
-        driver_exits.len() as u64 == kills.get(&Role::Driver).copied().unwrap_or(0)
-            && filter_exits.len() as u64 == kills.get(&Role::Filter).copied().unwrap_or(0)
-            && driver_exits
-                .iter()
-                .chain(&filter_exits)
-                .all(|l| l.contains("SIGKILL")),
-        "child exits other than our kills: {driver_exits:#?} {filter_exits:#?}"
+        other_exits.is_empty(),
+        "child exits other than our kills: {other_exits:#?}"
     );
     let slow: Vec<_> = recoveries
         .iter()
@@ -757,14 +778,18 @@ fn a_stuck_consumer_changes_no_rate_and_is_told_its_exact_loss() -> Result<()> {
     let mut stopper = inst.spawn(CLIENT, &stall("0"))?;
     // all three subscribed before the filter and the driver start: each sees the whole session
     let deadline = Instant::now() + Duration::from_secs(20);
+    let ready = |c: &Proc| c.log_text().lines().any(|l| l.starts_with("ready ")); // text-ok: the fault client's record (its stdout)
     for c in [&normal, &holder, &stopper] {
-        while !c.log_text().lines().any(|l| l.starts_with("ready ")) {
+        while !ready(c) {
             ensure!(Instant::now() < deadline, "a client did not get ready");
             std::thread::sleep(Duration::from_millis(10));
         }
     }
+    // the filter sends its first counters once its topics are up
+    let watcher = inst.client()?;
+    let filter_stats = watcher.subscribe_filter_stats()?;
     let mut filter = inst.spawn("mti-filter", &[])?;
-    while !filter.log_text().contains("filtering") {
+    while filter_stats.latest()?.is_none() {
         ensure!(Instant::now() < deadline, "the filter did not start");
         std::thread::sleep(Duration::from_millis(10));
     }
@@ -955,6 +980,7 @@ fn a_stuck_consumer_changes_no_rate_and_is_told_its_exact_loss() -> Result<()> {
         failures.extend(bad_lines(&log.log_text()));
     }
     ensure!(failures.is_empty(), "{failures:#?}");
+    drop((filter_stats, watcher));
     drop((normal, holder, stopper, driver, filter));
     std::thread::sleep(Duration::from_millis(50));
     if !inst.shm_files().is_empty() {

@@ -3,7 +3,8 @@
 //! client in this process records every raw sample published. Asserted per run: no panic,
 //! every frame the emulator logged as clean was published, nothing else was (matched by
 //! PacketCounter and SampleTimeFine, in order, `seq` without a gap), and the driver's
-//! counters equal what was injected:
+//! counters on `mti/imu0/stats` equal what the emulator's typed frame log (`SentFrame`) says:
+//! - `published` and `samples` = the samples received, each a clean frame of the log;
 //! - `lost_frames` = the frames between the first and the last published sample that were
 //!   not clean (dropped, corrupted, a byte deleted, lost to an unplug), exactly, and so are
 //!   the PacketCounter gaps;
@@ -17,7 +18,7 @@
 //! unplug/replug loop with the line faults on for 18 s. About 25 s each, run side by side.
 
 use anyhow::{Context, Result, bail, ensure};
-use mti_tests::serial::{self, Run, Sent, count_in};
+use mti_tests::serial::{self, Run, Sent};
 use std::collections::{BTreeSet, HashMap};
 
 /// Starts the emulator (seed `seed`, `emu` options) and the driver at 921600 Bd and `rate`
@@ -67,15 +68,15 @@ struct Matrix {
 /// else, `seq` contiguous in one session, `lost_frames` and the PacketCounter gaps exact.
 fn check_matrix(r: &Run) -> Result<Matrix> {
     for (who, log) in [("driver", &r.driver_log), ("emulator", &r.emulator_log)] {
-        ensure!(!log.contains("panicked"), "the {who} panicked:\n{log}");
+        ensure!(!log.contains("panicked"), "the {who} panicked:\n{log}"); // text-ok: no panic
     }
-    let unsettled = count_in(&r.emulator_log, "emulator stopped", "unsettled")?;
+    let unsettled = r.emulator.unsettled;
     ensure!(
         unsettled == 0,
         "the emulator could not keep {unsettled} faults unambiguous:\n{}",
         r.emulator_log
     );
-    let frames = count_in(&r.emulator_log, "emulator stopped", "frames")?;
+    let frames = r.emulator.frames;
     ensure!(
         frames == r.sent.len() as u64,
         "the emulator made {frames} frames, logged {}",
@@ -138,6 +139,15 @@ fn check_matrix(r: &Run) -> Result<Matrix> {
     ensure!(
         gaps == lost,
         "PacketCounter gaps {gaps} vs {lost} frames lost"
+    );
+    // the driver's counters on mti/imu0/stats against the frame log: every sample it made
+    // from a frame was published, and every one published is a clean frame of the log
+    ensure!(
+        r.stats.published == s.len() as u64 && r.stats.samples == s.len() as u64,
+        "driver published {} samples {} vs {} clean frames received",
+        r.stats.published,
+        r.stats.samples,
+        s.len()
     );
     let lost_frames = r.stats.lost_frames;
     ensure!(
@@ -503,10 +513,10 @@ fn an_unplug_loop_with_line_faults_loses_only_what_the_log_explains() -> Result<
         "driver reconnects {reconnects} vs {} outages",
         outages.len()
     );
-    let unplugs_logged = r.emulator_log.matches("unplugged for_s").count();
-    ensure!(unplugs_logged >= outages.len(), "{unplugs_logged} unplugs");
+    let unplugs = r.emulator.unplugs;
+    ensure!(unplugs >= outages.len() as u64, "{unplugs} unplugs");
     ensure!(
-        !r.emulator_log.contains("did not read"),
+        r.emulator.unread_at_unplug == 0,
         "the driver left bytes unread at an unplug:\n{}",
         r.emulator_log
     );

@@ -68,7 +68,7 @@ use mti10::{Action, Mti10, State};
 use pty::{Link, Pty};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-pub use sent::{SentFrame, SentLogError, read_sent_log};
+pub use sent::{SentFrame, SentLogError, read_sent_log, read_summary, write_summary};
 use std::collections::VecDeque;
 use std::io::Write;
 use std::path::PathBuf;
@@ -154,8 +154,10 @@ pub enum EmulatorError {
     Encode(#[from] crate::xbus::MessageError),
 }
 
-/// What the emulator did, for its final log line.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+/// What the emulator did: its final log line, and the typed summary file (`--summary FILE`,
+/// [`sent::write_summary`]) that tests and `mti soak` read.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct EmulatorStats {
     /// MTData2 frames produced.
     pub frames: u64,
@@ -177,6 +179,10 @@ pub struct EmulatorStats {
     pub split: u64,
     /// Times the cable was pulled.
     pub unplugs: u64,
+    /// Times the cable was put back (a new pty linked at the same path).
+    pub replugs: u64,
+    /// Times the device rebooted on a Reset command from the host.
+    pub resets: u64,
     /// Fault contents drawn again (see [`faults`]).
     pub redraws: u64,
     /// Writes for which no draw met the rules of [`faults`] (should be 0).
@@ -191,6 +197,15 @@ pub struct EmulatorStats {
     pub unread_at_unplug: u64,
     /// How late the emulator's waits for its due instants ended ([`waker`]).
     pub lateness: waker::Lateness,
+}
+
+/// What becomes of the pending frames the host has not read when they are settled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Settle {
+    /// The cable was pulled: they are lost (`unplugged`).
+    Unplug,
+    /// The emulator stops: they are `unread`.
+    Unread,
 }
 
 /// Gap between the two parts of a split write, ns.
@@ -280,7 +295,7 @@ impl Emulator {
     fn open_pty(&mut self) -> Result<(), EmulatorError> {
         // frames made while unplugged carry no bytes of any connection: log them now, before
         // this connection's byte counts start from 0 again
-        self.settle_pending(u64::MAX, false)?;
+        self.settle_pending(u64::MAX, Settle::Unread)?;
         let err = |source| EmulatorError::Pty {
             link: self.cfg.link.clone(),
             source,
@@ -327,10 +342,10 @@ impl Emulator {
 
     /// Logs every pending frame: those not read by `upto` get `unplugged` (at an unplug) or
     /// `unread` (at the end).
-    fn settle_pending(&mut self, upto: u64, unplug: bool) -> Result<(), EmulatorError> {
+    fn settle_pending(&mut self, upto: u64, at: Settle) -> Result<(), EmulatorError> {
         while let Some(mut p) = self.pending.pop_front() {
             if p.end > upto {
-                if unplug {
+                if at == Settle::Unplug {
                     if !p.rec.unplugged {
                         self.stats.unplugged += 1;
                     }
@@ -391,7 +406,7 @@ impl Emulator {
             self.stats.unread_at_unplug += queued as u64;
         }
         let upto = self.offered.saturating_sub(queued as u64);
-        self.settle_pending(upto, true)?;
+        self.settle_pending(upto, Settle::Unplug)?;
         self.conn = None;
         let replug_at = (since + (self.cfg.unplug_for * 1e9) as u64).max(now);
         self.plug = Plug::Out { replug_at };
@@ -402,6 +417,7 @@ impl Emulator {
     fn replug(&mut self) -> Result<(), EmulatorError> {
         self.open_pty()?;
         self.replugged = true;
+        self.stats.replugs += 1;
         self.listening = self.dev.state != State::Measurement;
         tracing::info!("plugged in again");
         Ok(())
@@ -449,6 +465,7 @@ impl Emulator {
                 }
                 Action::Reboot => {
                     tracing::info!("reset");
+                    self.stats.resets += 1;
                     self.reboot(now);
                 }
                 Action::StartMeasuring => self.start_measuring(now),
@@ -818,7 +835,7 @@ pub fn run(cfg: EmulatorConfig, stop: &AtomicBool) -> Result<EmulatorStats, Emul
     }
     e.stats.lateness = waker.lateness();
     let upto = e.read_upto();
-    e.settle_pending(upto, false)?;
+    e.settle_pending(upto, Settle::Unread)?;
     if let (Some(l), Some(path)) = (e.log.as_mut(), e.cfg.log_sent.clone()) {
         l.flush()
             .map_err(|source| EmulatorError::Log { path, source })?;
