@@ -585,7 +585,11 @@ fn simulate(cli: &Cli, output: &Path, duration: f64) -> Result<(), CmdError> {
         raw.seq = seq;
         raw.session = session;
         raw.publish_ns = instant;
-        record(&mut rec, &raw, Some(&s.truth_record(raw.stamp_ns)))?;
+        record(
+            &mut rec,
+            &raw,
+            Some(&crate::source::sim::truth_record(&s, raw.stamp_ns)),
+        )?;
     }
     let counts = rec.finish()?;
     tracing::info!(raw = counts.raw, seed, output = %output.display(), "simulated recording written");

@@ -1,6 +1,6 @@
 //! The driver side of mti-shm: device control over the Xbus codec (`mti-xbus`, re-exported as
-//! [`xbus`]), the simulated MTi-10 and
-//! its noise model, the sample sources, the raw publisher and the driver's counters
+//! [`xbus`]), the simulated MTi-10 (`mti-sim`,
+//! re-exported as [`sim`]), the sample sources, the raw publisher and the driver's counters
 //! ([`stats::StatsReporter`]).
 
 pub mod cmd;
@@ -9,9 +9,11 @@ pub mod device;
 pub mod emulator;
 pub mod publisher;
 pub mod run;
-pub mod sim;
 pub mod source;
 pub mod stats;
 
 /// The Xbus codec, the crate `mti-xbus` (here so that `mti_driver::xbus::…` paths stay).
 pub use mti_xbus as xbus;
+
+/// The simulated MTi-10, the crate `mti-sim` (here so that `mti_driver::sim::…` paths stay).
+pub use mti_sim as sim;

@@ -4,9 +4,38 @@
 use super::clock::{ClockMapper, Unwrapper};
 use super::{Source, SourceSample};
 use crate::sim::{SimConfig, SimSample, Simulator};
+use mti_recording::ImuTruth;
 use mti_schemas::RawImuSample;
+use mti_schemas::flags::present;
 use mti_schemas::time::monotonic_ns;
 use std::sync::atomic::{AtomicBool, Ordering};
+
+/// The `present` bits the simulator fills.
+pub const SIM_PRESENT: u32 = present::ACC
+    | present::GYR
+    | present::MAG
+    | present::TEMPERATURE
+    | present::STATUS_WORD
+    | present::PACKET_COUNTER
+    | present::SAMPLE_TIME_FINE;
+
+/// The truth of `s` as recorded on the `truth` channel, for the sample stamped `stamp_ns`
+/// (`seq` and `session` are the recorder's to set).
+pub fn truth_record(s: &SimSample, stamp_ns: u64) -> ImuTruth {
+    let t = &s.truth;
+    ImuTruth {
+        seq: 0,
+        session: 0,
+        stamp_ns,
+        t_s: s.t_s,
+        gyr: t.gyr,
+        acc: t.acc,
+        mag: t.mag,
+        quat: t.quat,
+        temperature: t.temperature,
+        turn_on_bias: s.turn_on_bias,
+    }
+}
 
 /// The simulated MTi-10, paced in real time.
 pub struct SimSource {
@@ -43,7 +72,7 @@ impl SimSource {
             sample_time_fine: ticks,
             stamp_ns: self.clock.map(ticks * 100_000, recv_ns),
             recv_ns,
-            present: SimSample::PRESENT,
+            present: SIM_PRESENT,
             status_word: s.status_word,
             acc: s.acc,
             gyr: s.gyr,
@@ -104,7 +133,7 @@ impl Source for SimSource {
         let raw = self.to_raw(&s, monotonic_ns());
         Ok(Some(SourceSample {
             raw,
-            truth: Some(s.truth_record(raw.stamp_ns)),
+            truth: Some(truth_record(&s, raw.stamp_ns)),
             new_session: false,
         }))
     }

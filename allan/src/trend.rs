@@ -2,7 +2,7 @@
 //! warm-up, a temperature drift), whose Allan deviation is σ(τ) = R·τ/√2 (slope +1). The
 //! noise model of [`super::terms`] has no such term, so a ramp in the data is read as rate
 //! random walk: a ramp of 20 times the chance slope (below) left K 176 % high in ten 3-hour
-//! records at the simulator's accelerometer levels (`tests/allan_ramp.rs`).
+//! records at the simulator's accelerometer levels (`filter-service/tests/allan_ramp.rs`).
 //!
 //! R here is the least-squares slope of the rate against time, and [`AllanOptions::detrend`]
 //! (`mti allan --detrend`) removes that straight line before the analysis. Any record has a

@@ -1,5 +1,7 @@
-//! The simulated MTi-10: a motion profile (the noiseless truth) plus the sensor's error
-//! model, sampled at a fixed rate on a device clock of 10 kHz SampleTimeFine ticks.
+//! The simulated MTi-10, with no I/O: a motion profile (the noiseless truth, [`Profile`],
+//! [`Truth`]; the scenario suite's classes in [`suite`]) plus the sensor's error model
+//! ([`NoiseConfig`], [`TriadNoise`]), sampled by the [`Simulator`] from a [`SimConfig`] into
+//! [`SimSample`]s at a fixed rate on a device clock of 10 kHz SampleTimeFine ticks.
 //!
 //! Deterministic for a given seed: the profile and the noise draw from separate streams of
 //! one ChaCha8 generator, so changing a noise level does not change the motion.
@@ -11,7 +13,6 @@ pub mod suite;
 pub use noise::{NoiseConfig, TriadNoise};
 pub use profile::{Profile, Truth};
 
-use mti_schemas::flags::present;
 use noise::SensorErrors;
 use profile::Motion;
 use rand::SeedableRng;
@@ -68,33 +69,6 @@ pub struct SimSample {
 }
 
 impl SimSample {
-    /// The `present` bits the simulator fills.
-    pub const PRESENT: u32 = present::ACC
-        | present::GYR
-        | present::MAG
-        | present::TEMPERATURE
-        | present::STATUS_WORD
-        | present::PACKET_COUNTER
-        | present::SAMPLE_TIME_FINE;
-
-    /// The truth as recorded on the `truth` channel, for the sample stamped `stamp_ns`
-    /// (`seq` and `session` are the recorder's to set).
-    pub fn truth_record(&self, stamp_ns: u64) -> mti_recording::ImuTruth {
-        let t = &self.truth;
-        mti_recording::ImuTruth {
-            seq: 0,
-            session: 0,
-            stamp_ns,
-            t_s: self.t_s,
-            gyr: t.gyr,
-            acc: t.acc,
-            mag: t.mag,
-            quat: t.quat,
-            temperature: t.temperature,
-            turn_on_bias: self.turn_on_bias,
-        }
-    }
-
     /// The reference a filter is scored against: truth plus the turn-on bias, gyr then acc.
     pub fn scoring_truth(&self) -> ([f64; 3], [f64; 3]) {
         let b = &self.turn_on_bias;

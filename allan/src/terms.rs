@@ -73,7 +73,7 @@ pub struct TermOptions {
     /// curve's rise is the bias's flank: K is `None`). Default true: over generated 3-hour
     /// records of white noise plus rate random walk the error of K is 15.1 % (gyroscope
     /// levels) and 6.5 % (accelerometer) against 22.4 % on ten records for the +½ fit, and
-    /// with the simulator's Gauss–Markov bias 29 % and 25 % (`examples/allan_kstudy.rs`).
+    /// with the simulator's Gauss–Markov bias 29 % and 25 % (`filter-service/examples/allan_kstudy.rs`).
     pub model_fit: bool,
 }
 
@@ -640,7 +640,7 @@ const RRW: usize = 3;
 const GM: usize = 4;
 
 /// Correlation times tried for the Gauss–Markov term, per decade (8 gave the same errors of K
-/// in `examples/allan_kstudy.rs`, at twice the cost).
+/// in `filter-service/examples/allan_kstudy.rs`, at twice the cost).
 const GM_GRID_PER_DECADE: f64 = 4.0;
 
 /// [`fit_variance_model`] with the options of [`ModelFit`]: only the power-law terms whose flag
@@ -667,7 +667,7 @@ const GM_GRID_PER_DECADE: f64 = 4.0;
 /// Gauss–Markov term); N and K are free. So an extra term must lower D by more than ρ per
 /// parameter: at 10 points per decade 10, 20 for a Gauss–Markov bias.
 ///
-/// On 3-hour records at 100 Hz (`examples/allan_kstudy.rs`, 200 records): white noise plus
+/// On 3-hour records at 100 Hz (`filter-service/examples/allan_kstudy.rs`, 200 records): white noise plus
 /// rate random walk, mean |error| of K 15.1 % at the simulator's gyroscope levels and 6.5 % at
 /// the accelerometer's (the earlier greedy term pruning: 16.9 % and 6.3 %, a spurious c₀ took
 /// K down in 5 of 100 gyroscope records; the exact maximum likelihood on the raw samples,
@@ -956,7 +956,7 @@ fn fit_irls(data: &FitData, active: [bool; 5], gm: Option<f64>) -> Option<Varian
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::allan::{TauSpec, averaging_factors};
+    use crate::{TauSpec, averaging_factors};
 
     const FS: f64 = 100.0;
     const SAMPLES: usize = 3 * 3600 * 100;
