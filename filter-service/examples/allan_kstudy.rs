@@ -40,7 +40,7 @@ fn white_rrw(seed: u64, len: usize, n: f64, k: f64) -> Vec<f64> {
     records::white_rrw_ramp(seed, len, FS, n, k, 0.0)
 }
 
-/// [`white_rrw`] plus the simulator's Gauss–Markov bias (`driver/src/sim/noise.rs`): instability
+/// [`white_rrw`] plus the simulator's Gauss–Markov bias (`sim/src/noise.rs`): instability
 /// `b` (its Allan deviation peaks at 0.664·b), correlation time `tc` s.
 fn with_gauss_markov(seed: u64, mut y: Vec<f64>, b: f64, tc: f64) -> Vec<f64> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x005e_ed0f_b1a5);

@@ -2,7 +2,7 @@
 //! Ten 3-hour records at 100 Hz of white noise plus rate random walk with known N and K
 //! (mean |error| of N < 2 %, of K < 12 %, "a long record pins K only this well"), and
 //! Gauss–Markov bias plus white noise of known B (scaled as the simulator does,
-//! `driver/src/sim/noise.rs`: σ_gm = 0.664·B/0.6175; B within 15 %).
+//! `sim/src/noise.rs`: σ_gm = 0.664·B/0.6175; B within 15 %).
 //!
 //! Whether 3 hours is a long record depends on the levels: what pins K is the number of
 //! crossover times √3·N/K the record spans. At the simulator's accelerometer levels 3 hours
