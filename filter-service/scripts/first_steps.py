@@ -26,6 +26,10 @@ Conventions the page leaves open, fixed as mti-filter does (docs: mti-filter's f
 - not modelled here (no input reaches them): values beyond `max_abs` count as non-finite, and
   the divergence reset.
 
+The second part (`learn` cases) runs msharkf with its default learning (issue 14) over a few
+hundred generated samples and prints the inputs and, at chosen steps, the outputs, alpha, R^,
+Q^_aa and the bank's winner per axis; its conventions are listed where it starts.
+
 Usage: python3 first_steps.py > first_steps.out
 """
 
@@ -274,6 +278,311 @@ def run(alg, over):
     return rows
 
 
+# ---------------------------------------------------------------------------------------------
+# msharkf's learning (docs/msharkf.md, "Learning the noise and the process noise (issue 14)"):
+# noise_estimator = "difference", q_estimator = "risk", adapt_q = true, statistic =
+# "normalised" (statistic_memory = 1: the per-sample t). Points the page leaves open, fixed as
+# mti-filter does (each one is in the report of issue 14's line 5):
+# - order within a sample: predict with the Q^ set after the previous sample; c = H P- H' +
+#   R^_{k-1} and t (step 2-3, as the page's steps say); then the learner takes z and sets R^_k,
+#   used in the update (step 6) and by the bank; the bank sets Q^_aa for the next prediction;
+# - the learner sees every measured sample (no c1 gate); the bank only samples with t <= c1
+#   (one spike would make every smoother but the raw one look bad for a whole window);
+# - the differences need seven consecutive measured samples (the lag-2 form's span) before
+#   either band forms a residual; the first sample of a run counts; a gap (missed > 0) or a
+#   non-finite sample restarts that history and the current spectral block (the bank keeps
+#   its state); while the history is short R^ keeps its value;
+# - while young (the first 256 residuals) R^ from the differences is the MEAN of the two bands'
+#   plain means (the page says the smaller of the two: mti-filter departs here); each band's
+#   mean and tracker is clamped to [r_min, r_max] at every step;
+# - the median tracker tracks the level sigma^2 itself: it steps by a factor 1 +- eta, up when
+#   d^2/0.454936 exceeds it, eta = max(1 - b, 1e-3, min(4/(n + 1), 0.1)) with n the
+#   samples the bank scored before this one, continuing from the band's young mean;
+# - the spectral block holds the samples after the start sample; its mean is removed; a
+#   periodic Hann window (0.5 - 0.5 cos(2 pi n/64)); bins k = 4..31 (f_s/16 up to, not
+#   including, Nyquist: 28 bins), |X_k|^2 / sum w^2; each bin's mean starts at R0 with weight
+#   max(1/32, 1/blocks), unclipped for the first 4 blocks, then the block's value clipped at 3x
+#   the mean; means clamped to [r_min, r_max]; the lower quartile is the 8th smallest of the 28
+#   (index 28/4 = 7); M = min(blocks, (2 - 1/32)*32 = 63); the bias 1 - 0.674/sqrt(M) at
+#   least 0.25; the floor clamped to [r_min, r_max];
+# - the learner's clamp does not raise the R_CLAMPED flag;
+# - the bank: n_bank = samples scored so far, this one included (the start sample is not
+#   scored: it is every smoother's first value); the growing-mean gain is 1/(n_bank + 1), so
+#   the first sample counts as one; g_j = max(K_j, 1/(n_bank + 1)); the residual e_j = z - y_j
+#   after the smoother's update; the short window is a mean of e_j^2 with weight
+#   max(1/(risk_window_s f_s), min(2/n_bank, 1)), starting from each smoother's white-noise
+#   value at R0; short_j = that mean + 2 R^ g_j with today's R^; the long window is a mean of
+#   e_j^2 from 0 with weight w = 1/(risk_long_window_s f_s), and long_j = that mean +
+#   pi R^ W_j + 2 (1 - pi) R^ g_j, with the prior's weight pi = (1 - w)^n_bank and W_j =
+#   2/(2 - K_j) a smoother's white-noise score in units of R; admitted: short_j <= min short +
+#   (risk_margin + 2/sqrt(n_bank)) R^;
+#   the best long score among the admitted, a tie to the longer smoother; the longest is held
+#   while 1/n_bank > 1/64, 1/n computed by the recursion 1/n <- (1/n)/(1 + 1/n) as the code
+#   does (its rounding makes 1/64 a little more than 1/64: the hold lasts 64 scored samples,
+#   65 with the start sample); Q^_aa = max(R^ min(g^2/(1 - g), 1e3), q_a),
+#   1e3 for g = 1 (the raw member).
+
+BANK_TAU_S = [0.0] + [0.005 * 4 ** j for j in range(9)]
+CHI2_1_MEDIAN = 0.454936
+RAW_Q_OVER_R = 1e3
+BLOCK = 64
+BINS = range(BLOCK // 16, BLOCK // 2)
+YOUNG = 256
+PRIOR_COUNT = 8
+YOUNG_BLOCKS = 4
+BLOCK_WEIGHT = 1.0 / 32.0
+
+LEARN_BASE = {
+    "gyr": dict(r0=0.01, q_a=1e-6, q_b=1e-7, beta=0.5, p0=0.01, b=0.999, c0=1.5, c1=4.5,
+                alpha_min=1e-6, r_min_factor=0.01, r_max_factor=4.0, risk_window_s=5.0,
+                risk_long_window_s=60.0, risk_margin=0.01),
+    "acc": dict(r0=0.04, q_a=4e-6, q_b=2e-7, beta=0.2, p0=0.04, b=0.999, c0=1.5, c1=4.5,
+                alpha_min=1e-6, r_min_factor=0.01, r_max_factor=4.0, risk_window_s=5.0,
+                risk_long_window_s=60.0, risk_margin=0.01),
+}
+
+
+def clamp(x, lo, hi):
+    return min(max(x, lo), hi)
+
+
+class Learner:
+    """One axis: R^ from the third differences and the spectral floor, the bank behind Q^_aa."""
+
+    def __init__(self, p, z):
+        self.p = p
+        self.lo, self.hi = p["r_min_factor"] * p["r0"], p["r_max_factor"] * p["r0"]
+        self.hist = [z]                 # newest last; the start sample counts
+        self.block = []
+        self.power = [p["r0"], p["r0"]]  # lag 1, lag 2
+        self.n_diff = 0
+        self.psd = [p["r0"]] * len(BINS)
+        self.blocks = 0
+        self.floor = p["r0"]
+        self.w = [0.5 - 0.5 * math.cos(2 * math.pi * n / BLOCK) for n in range(BLOCK)]
+        self.w2 = sum(w * w for w in self.w)
+        # the bank
+        self.K = [1.0 / (1.0 + tau * RATE) for tau in BANK_TAU_S]
+        self.white = [2.0 / (2.0 - K) for K in self.K]
+        self.y = [z] * len(self.K)
+        self.sq = [p["r0"] * (self.white[j] - 2.0 * K) for j, K in enumerate(self.K)]
+        self.sq_long = [0.0] * len(self.K)
+        self.inv_n = 1.0                 # 1/n_bank by the code's recursion (1 at the start)
+        self.n_bank = 0
+        self.best = len(self.K) - 1
+
+    def restart(self):
+        self.hist = []
+        self.block = []
+
+    def periodogram(self):
+        mean = sum(self.block) / BLOCK
+        x = [(self.block[n] - mean) * self.w[n] for n in range(BLOCK)]
+        out = []
+        for k in BINS:
+            re = sum(x[n] * math.cos(2 * math.pi * k * n / BLOCK) for n in range(BLOCK))
+            im = sum(x[n] * math.sin(2 * math.pi * k * n / BLOCK) for n in range(BLOCK))
+            out.append((re * re + im * im) / self.w2)
+        return out
+
+    def noise(self, z):
+        """R^ after z, or None while the history is too short."""
+        self.block.append(z)
+        if len(self.block) == BLOCK:
+            pg = self.periodogram()
+            self.block = []
+            self.blocks += 1
+            g = max(BLOCK_WEIGHT, 1.0 / self.blocks)
+            young = self.blocks <= YOUNG_BLOCKS
+            self.psd = [clamp(m + g * ((pk if young else min(pk, 3.0 * m)) - m), self.lo, self.hi)
+                        for m, pk in zip(self.psd, pg)]
+            q = sorted(self.psd)[len(BINS) // 4]
+            M = min(self.blocks, (2.0 - BLOCK_WEIGHT) / BLOCK_WEIGHT)
+            self.floor = clamp(q / max(1.0 - 0.674 / math.sqrt(M), 0.25), self.lo, self.hi)
+        self.hist = (self.hist + [z])[-7:]
+        if len(self.hist) < 7:
+            return None
+        h = self.hist
+        e = [(h[6] - 3 * h[6 - L] + 3 * h[6 - 2 * L] - h[6 - 3 * L]) ** 2 / 20.0 for L in (1, 2)]
+        self.n_diff += 1
+        if self.n_diff <= YOUNG:
+            w = 1.0 / (self.n_diff + PRIOR_COUNT)
+            self.power = [clamp(m + w * (ei - m), self.lo, self.hi) for m, ei in zip(self.power, e)]
+            diff = 0.5 * (self.power[0] + self.power[1])
+        else:
+            eta = max(1.0 - self.p["b"], 1e-3, min(4.0 * self.inv_n, 0.1))
+            self.power = [clamp(m * ((1.0 + eta) if ei / CHI2_1_MEDIAN > m else (1.0 - eta)),
+                                self.lo, self.hi) for m, ei in zip(self.power, e)]
+            diff = min(self.power)
+        if self.blocks == 0:
+            return min(diff, self.p["r0"])
+        if self.blocks <= YOUNG_BLOCKS:
+            return self.floor
+        return min(diff, self.floor)
+
+    def bank(self, z, R):
+        """Scores the smoothers with z; returns the gain the winner applied."""
+        p = self.p
+        young = self.inv_n
+        self.inv_n = young / (1.0 + young)
+        self.n_bank += 1
+        grow = self.inv_n
+        ws = max(1.0 / max(p["risk_window_s"] * RATE, 1.0), min(2.0 * young, 1.0))
+        wl = 1.0 / max(max(p["risk_long_window_s"], p["risk_window_s"]) * RATE, 1.0)
+        prior = (1.0 - wl) ** self.n_bank
+        gains, short, long = [], [], []
+        for j, K in enumerate(self.K):
+            g = max(K, grow)
+            gains.append(g)
+            self.y[j] += g * (z - self.y[j])
+            e2 = (z - self.y[j]) ** 2
+            self.sq[j] += ws * (e2 - self.sq[j])
+            self.sq_long[j] += wl * (e2 - self.sq_long[j])
+            short.append(self.sq[j] + 2.0 * R * g)
+            long.append(self.sq_long[j] + prior * R * self.white[j] + 2.0 * (1.0 - prior) * R * g)
+        admit = min(short) + (p["risk_margin"] + 2.0 * math.sqrt(young)) * R
+        best, best_long = 0, INF
+        for j in range(len(self.K)):
+            if short[j] <= admit and long[j] <= best_long:
+                best, best_long = j, long[j]
+        if young > 1.0 / BLOCK:
+            best = len(self.K) - 1
+        self.best = best
+        return gains[best]
+
+
+def learn_signal(n):
+    """Deterministic test input: (dt_s, missed, gyr[3], acc[3]) per sample."""
+    seed = [12345]
+
+    def gauss():
+        # a fixed linear congruential generator and Box-Muller, so the inputs are printed
+        # (the Rust test reads them) and never depend on a library's generator
+        def u():
+            seed[0] = (seed[0] * 6364136223846793005 + 1442695040888963407) % 2 ** 64
+            return ((seed[0] >> 11) + 0.5) / 2 ** 53
+        return math.sqrt(-2.0 * math.log(u())) * math.cos(2 * math.pi * u())
+
+    rows = []
+    for k in range(n):
+        t = k / RATE
+        g = [0.15 * gauss() + 0.02,                      # R = 2.25 R0, at rest
+             0.05 * gauss() + (0.8 if k >= 300 else 0.0),  # a rate step at 3 s, R = 0.25 R0
+             0.1 * gauss() + 0.3 * math.sin(2 * math.pi * 0.5 * t)]  # a slow turn
+        a = [0.2 * gauss() + 0.5 * math.sin(2 * math.pi * 30.0 * t),  # a 30 Hz vibration line
+             0.2 * gauss() - 0.1,
+             0.2 * gauss() + 9.81]
+        dt, missed = 0.01, 0
+        if k == 410:
+            dt, missed = 0.03, 2                         # two samples lost
+        if k == 200:
+            a[1] = NAN
+        if k == 450:
+            g[0] = INF
+        rows.append((0.0 if k == 0 else dt, missed, g, a))
+    return rows
+
+
+LEARN_N = 480
+# steps printed for the comparison: the start, around the hand-overs and events, and every 10th
+LEARN_AT = sorted(set(list(range(0, 12)) + list(range(58, 70)) + list(range(126, 132))
+                      + list(range(190, 206)) + list(range(252, 268)) + list(range(296, 306))
+                      + list(range(318, 324)) + list(range(406, 416)) + list(range(446, 454))
+                      + list(range(0, 480, 10)) + [479]))
+LEARN_CASES = [("msharkf_learn", "msharkf", {})]
+
+
+class LearnAxis:
+    def __init__(self, p, z):
+        self.f = Axis(p, z)
+        self.learn = Learner(p, z)
+        self.R = p["r0"]
+
+
+def learn_triad(axes, p, z, dt, missed, flags):
+    n = missed + 1
+    dT = dt / n if dt > 0 else 1.0 / RATE
+    meas = []
+    for i in range(3):
+        ax = axes[i]
+        if ax is not None:
+            ax.f.alpha = 1.0
+            for _ in range(n):
+                ax.f.predict_once(p, dT)
+        if not finite(z[i]):
+            flags |= NONFINITE
+            if ax is not None:
+                ax.learn.restart()
+        elif ax is None:
+            axes[i] = LearnAxis(p, z[i])
+        else:
+            if missed > 0:
+                ax.learn.restart()
+            meas.append(i)
+    v, c = {}, {}
+    for i in meas:
+        ax = axes[i]
+        v[i] = z[i] - ax.f.y()
+        c[i] = ax.f.hph() + ax.R
+    t = math.sqrt(sum(v[i] ** 2 / c[i] for i in meas) / len(meas)) if meas else 0.0
+    for i in meas:
+        ax = axes[i]
+        a = alpha_of(t, p)
+        if a < 1.0:
+            flags |= ADAPTIVE
+        if t > p["c1"]:
+            flags |= OUTLIER
+        r = ax.learn.noise(z[i])
+        if r is not None:
+            ax.R = r
+        if t <= p["c1"]:
+            g = ax.learn.bank(z[i], ax.R)
+            qr = RAW_Q_OVER_R if g >= 1.0 else min(g * g / (1.0 - g), RAW_Q_OVER_R)
+            ax.f.Q[0] = max(ax.R * qr, p["q_a"])
+        ax.f.update(a, ax.R, v[i])
+    return flags
+
+
+def learn_run(over):
+    ps = [dict(LEARN_BASE["gyr"], **over), dict(LEARN_BASE["acc"], **over)]
+    inputs = learn_signal(LEARN_N)
+    axes = [[None] * 3, [None] * 3]
+    rows = []
+    for k, (dt, missed, g, a) in enumerate(inputs):
+        flags = GAP if missed > 0 else 0
+        for tr, z in enumerate([g, a]):
+            if k == 0:
+                for i in range(3):
+                    if finite(z[i]):
+                        axes[tr][i] = LearnAxis(ps[tr], z[i])
+                    else:
+                        flags |= NONFINITE
+            else:
+                flags = learn_triad(axes[tr], ps[tr], z, dt, missed, flags)
+        al = axes[0] + axes[1]
+        y = [ax.f.y() if ax is not None else zz for ax, zz in zip(al, g + a)]
+        rows.append(dict(
+            y=y, alpha=[ax.f.alpha for ax in al], rhat=[ax.R for ax in al],
+            qaa=[ax.f.Q[0] for ax in al], best=[ax.learn.best for ax in al], flags=flags))
+    return inputs, rows
+
+
+def learn_main():
+    f = lambda xs: " ".join(repr(x) for x in xs)
+    for name, alg, over in LEARN_CASES:
+        inputs, rows = learn_run(over)
+        print("learn", name, alg, len(inputs), " ".join(f"{k}={v}" for k, v in over.items()))
+        for tr, p in (("gyr", LEARN_BASE["gyr"]), ("acc", LEARN_BASE["acc"])):
+            print("params", tr, " ".join(f"{k}={v!r}" for k, v in p.items()))
+        for k, (dt, missed, g, a) in enumerate(inputs):
+            print(f"in {k} {dt!r} {missed} {f(g)} {f(a)}")
+        for k, r in enumerate(rows):
+            if k not in LEARN_AT:
+                continue
+            print(f"at {k} y {f(r['y'])} alpha {f(r['alpha'])} rhat {f(r['rhat'])} "
+                  f"qaa {f(r['qaa'])} best {f(r['best'])} flags {r['flags']}")
+
+
 def main():
     print("# first steps per docs/msharkf.md; written by scripts/first_steps.py")
     print("# rate_hz", repr(RATE))
@@ -282,6 +591,7 @@ def main():
         for k, (y, al, rh, flags) in enumerate(run(alg, over)):
             f = lambda xs: " ".join(repr(x) for x in xs)
             print(f"step {k} y {f(y)} alpha {f(al)} rhat {f(rh)} flags {flags}")
+    learn_main()
 
 
 if __name__ == "__main__":

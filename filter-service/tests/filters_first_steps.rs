@@ -5,7 +5,7 @@
 use mti_filter::config::{
     FilterConfig, InitialState, NoiseEstimator, QEstimator, Statistic, TriadParams,
 };
-use mti_filter::filters::{Msharkf, StepInput, StepOutput, build};
+use mti_filter::filters::{ImuFilter, Msharkf, StepInput, StepOutput, build};
 use mti_schemas::Algorithm;
 
 const REFERENCE: &str = include_str!("../scripts/first_steps.out");
@@ -121,6 +121,11 @@ fn close(a: f64, b: f64) -> bool {
     (a.is_nan() && b.is_nan()) || a == b || (a - b).abs() <= 1e-9 * b.abs().max(1e-3)
 }
 
+/// Equal within 1e-9 of the expected value itself.
+fn close_rel(a: f64, b: f64) -> bool {
+    a == b || (a - b).abs() <= 1e-9 * b.abs()
+}
+
 fn check(case: &str, k: usize, got: &StepOutput, want: &Row) {
     let y: Vec<f64> = got.gyr.iter().chain(&got.acc).copied().collect();
     for (what, g, w) in [
@@ -143,7 +148,11 @@ fn check(case: &str, k: usize, got: &StepOutput, want: &Row) {
 #[test]
 fn first_steps_match_the_independent_script() {
     let mut cases = 0;
-    let mut lines = REFERENCE.lines().filter(|l| !l.starts_with('#')).peekable();
+    let mut lines = REFERENCE
+        .lines()
+        .take_while(|l| !l.starts_with("learn "))
+        .filter(|l| !l.starts_with('#'))
+        .peekable();
     while let Some(head) = lines.next() {
         let w: Vec<&str> = head.split_whitespace().collect();
         assert_eq!(w[0], "case", "{head}");
@@ -214,4 +223,166 @@ fn defaults_derive_from_the_noise_figures() {
     // the clamp: R̂ is learned from the data within 0.01–4 R0 (EVALUATION.md)
     assert!((a.r_min - 0.01 * a.r0).abs() < 1e-18 && (a.r_max - 4.0 * a.r0).abs() < 1e-15);
     assert_eq!((g.c0, g.statistic_memory), (1.5, 0.15));
+}
+
+/// The parameters of one `params <triad> key=value…` line of a learning case: msharkf's
+/// default learning (R̂ from the differences and the spectral floor, Q̂_aa from the bank, the
+/// normalised statistic) with the script's noise figures; the per-sample statistic.
+fn learn_params(line: &str) -> TriadParams {
+    let mut t = TriadParams {
+        statistic_memory: 1.0,
+        statistic: Statistic::Normalised,
+        noise_estimator: NoiseEstimator::Difference,
+        q_estimator: QEstimator::Risk,
+        adapt_q: true,
+        x0: InitialState::First,
+        estimate_means: false,
+        ..TriadParams::mti10_gyr()
+    };
+    for kv in line.split_whitespace().skip(2) {
+        let (k, v) = kv.split_once('=').expect("key=value");
+        let x: f64 = v.parse().expect("number");
+        match k {
+            "r0" => t.r0 = Some(x),
+            "q_a" => t.q_a = Some(x),
+            "q_b" => t.q_b = Some(x),
+            "beta" => t.beta = Some(x),
+            "p0" => t.p0 = Some(x),
+            "b" => t.b = x,
+            "c0" => t.c0 = x,
+            "c1" => t.c1 = x,
+            "alpha_min" => t.alpha_min = x,
+            "r_min_factor" => t.r_min_factor = x,
+            "r_max_factor" => t.r_max_factor = x,
+            "risk_window_s" => t.risk_window_s = x,
+            "risk_long_window_s" => t.risk_long_window_s = x,
+            "risk_margin" => t.risk_margin = x,
+            _ => panic!("unknown parameter {k}"),
+        }
+    }
+    t
+}
+
+/// One `at <k> y … alpha … rhat … qaa … best … flags <f>` line of a learning case.
+struct LearnRow {
+    step: usize,
+    row: Row,
+    q_aa: Vec<f64>,
+    best: Vec<usize>,
+}
+
+fn parse_learn_row(line: &str) -> LearnRow {
+    let w: Vec<&str> = line.split_whitespace().collect();
+    assert_eq!(
+        (w[0], w[2], w[9], w[16], w[23], w[30], w[37]),
+        ("at", "y", "alpha", "rhat", "qaa", "best", "flags"),
+        "{line}"
+    );
+    let nums = |from: usize| -> Vec<f64> {
+        w[from..from + 6]
+            .iter()
+            .map(|s| s.parse().expect("number"))
+            .collect()
+    };
+    LearnRow {
+        step: w[1].parse().expect("step"),
+        row: Row {
+            y: nums(3),
+            alpha: nums(10),
+            r_hat: nums(17),
+            flags: w[38].parse().expect("flags"),
+        },
+        q_aa: nums(24),
+        best: w[31..37]
+            .iter()
+            .map(|s| s.parse().expect("index"))
+            .collect(),
+    }
+}
+
+/// One `in <k> dt_s missed gyr×3 acc×3` line.
+fn parse_input(line: &str) -> Input {
+    let w: Vec<&str> = line.split_whitespace().collect();
+    assert_eq!(w[0], "in", "{line}");
+    let v = |i: usize| -> f64 { w[i].parse().expect("number") };
+    (
+        v(2),
+        w[3].parse().expect("missed"),
+        [v(4), v(5), v(6)],
+        [v(7), v(8), v(9)],
+    )
+}
+
+/// msharkf with its default learning over several hundred samples (the differences' young
+/// mean and its hand-over to the median tracker at 256, the spectral floor's blocks, the
+/// bank's warm hold of 64 samples, a rate step, a vibration line, a gap and non-finite
+/// samples): outputs, α, R̂, Q̂_aa and the bank's winner per axis at the printed steps.
+#[test]
+fn learning_matches_the_independent_script() {
+    let mut lines = REFERENCE
+        .lines()
+        .skip_while(|l| !l.starts_with("learn "))
+        .peekable();
+    let mut cases = 0;
+    while let Some(head) = lines.next() {
+        let w: Vec<&str> = head.split_whitespace().collect();
+        assert_eq!((w[0], w[2]), ("learn", "msharkf"), "{head}");
+        let (name, n): (&str, usize) = (w[1], w[3].parse().expect("length"));
+        let gyr = learn_params(lines.next().expect("params gyr"));
+        let acc = learn_params(lines.next().expect("params acc"));
+        let cfg = FilterConfig {
+            algorithm: Algorithm::Msharkf,
+            gyr,
+            acc,
+            ..FilterConfig::default()
+        };
+        let inputs: Vec<Input> = (0..n)
+            .map(|_| parse_input(lines.next().expect("input line")))
+            .collect();
+        let mut want = Vec::new();
+        while lines.peek().is_some_and(|l| l.starts_with("at ")) {
+            want.push(parse_learn_row(lines.next().expect("at line")));
+        }
+        assert!(want.len() > 100, "{name}: {} checked steps", want.len());
+        let mut f = Msharkf::new(&cfg, RATE_HZ).expect("build");
+        let mut out = StepOutput::default();
+        let mut next = want.iter().peekable();
+        for (k, (dt_s, missed, gyr, acc)) in inputs.iter().enumerate() {
+            if k == 0 {
+                f.init(gyr, acc, &mut out);
+            } else {
+                let input = StepInput {
+                    dt_s: *dt_s,
+                    missed: *missed,
+                    gyr: *gyr,
+                    acc: *acc,
+                };
+                f.step(&input, &mut out);
+            }
+            let Some(w) = next.next_if(|w| w.step == k) else {
+                continue;
+            };
+            check(name, k, &out, &w.row);
+            for i in 0..6 {
+                let s = f.axis_state(i).expect("axis");
+                // R̂ and Q̂_aa are small numbers (down to 1e-6 u²): relative to themselves
+                assert!(
+                    close_rel(out.r_hat[i], w.row.r_hat[i]),
+                    "{name} step {k} r_hat[{i}]: rust {} python {}",
+                    out.r_hat[i],
+                    w.row.r_hat[i]
+                );
+                assert!(
+                    close_rel(s.q_hat[0], w.q_aa[i]),
+                    "{name} step {k} q_aa[{i}]: rust {} python {}",
+                    s.q_hat[0],
+                    w.q_aa[i]
+                );
+                assert_eq!(s.bank_best, w.best[i], "{name} step {k} bank_best[{i}]");
+            }
+        }
+        assert!(next.peek().is_none(), "{name}: steps beyond the input");
+        cases += 1;
+    }
+    assert_eq!(cases, 1);
 }
