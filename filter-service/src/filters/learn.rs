@@ -13,7 +13,7 @@
 //!   the band's lower quartile of those means, corrected for its bias (a quarter of the band
 //!   free of vibration is enough). R̂ is the smaller of the differences and the floor: the
 //!   differences are fooled by lines, the periodogram by steps, not both by the same motion.
-//!   Before the first block R̂ is at most the prior R0; while the floor has fewer than four
+//!   Before the first block R̂ is at most the prior R0; while the floor has at most four
 //!   blocks, R̂ is the floor alone (the smaller of two noisy estimates is biased low).
 //! - **The process noise Q̂_aa**, from a bank of fixed-gain smoothers run beside the filter,
 //!   one per smoothing time constant τ_j. Each is scored by its estimated mean-square error,
@@ -396,11 +396,11 @@ impl Learner {
             self.risk[j] = self.sq[j] + two_r * k;
             long[j] = self.sq_long[j] + prior_r * c.white[j] + young_r * k;
         }
+        // selects, not branches: which smoother wins is data, and mispredicted branches
+        // cost more than the arithmetic
         let mut best_short = self.risk[0];
         for &risk in &self.risk[1..] {
-            if risk < best_short {
-                best_short = risk;
-            }
+            best_short = if risk < best_short { risk } else { best_short };
         }
         // among the smoothers the short window admits, the best long-window score; a tie
         // (young smoothers are still the same growing mean) goes to the longer one. While
@@ -410,10 +410,9 @@ impl Learner {
         let mut best = 0;
         let mut best_long = f64::INFINITY;
         for (j, (&short, &long)) in self.risk.iter().zip(&long).enumerate() {
-            if short <= admit && long <= best_long {
-                best = j;
-                best_long = long;
-            }
+            let take = (short <= admit) & (long <= best_long);
+            best = if take { j } else { best };
+            best_long = if take { long } else { best_long };
         }
         // while R̂ is still settling from its prior, the scores compare against a wrong R̂
         // (the raw smoother's score is 2·R̂): hold the longest smoother, the filter's own
