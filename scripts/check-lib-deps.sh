@@ -5,11 +5,10 @@
 # benches) may use it. Read from `cargo metadata`, not from our own parsing of Cargo.toml.
 # Exempt, each with its reason:
 #   mti-tests   the integration tests' harness: a library only the tests link (publish = false)
-#   mti-bridge  issue 15's helper 16 works on it (its library still lists anyhow)
 # Usage: scripts/check-lib-deps.sh; exits 1 naming each library that depends on anyhow.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-exempt="mti-tests mti-bridge"
+exempt="mti-tests"
 cargo metadata --locked --no-deps --format-version 1 | EXEMPT="$exempt" python3 -c '
 import json, os, sys
 meta = json.load(sys.stdin)

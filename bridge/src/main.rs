@@ -1,6 +1,5 @@
 //! `mti-bridge`: one device's topics between hosts over zenoh, and as ROS 2 topics.
 
-use anyhow::{Context, Result};
 use clap::Parser;
 use mti_bridge::app::Settings;
 use mti_bridge::config::Role;
@@ -74,7 +73,11 @@ fn main() -> std::process::ExitCode {
     mti_logging::exit_code("mti-bridge", run(cli))
 }
 
-fn run(cli: Cli) -> Result<()> {
+/// What the command failed with: any of the libraries' typed errors, or a message naming the
+/// option at fault.
+type Failure = Box<dyn std::error::Error + Send + Sync>;
+
+fn run(cli: Cli) -> Result<(), Failure> {
     let mut s = Settings::load(&ConfigFile::load(cli.config.as_deref())?)?;
     if let Some(role) = cli.role {
         s.bridge.role = role;
@@ -97,7 +100,7 @@ fn run(cli: Cli) -> Result<()> {
         return match role {
             BenchRole::Pub => Ok(mti_bridge::bench::publish(&s.bridge, rate, count)?),
             BenchRole::Sub => {
-                let out = out.context("bench-zenoh sub needs --out FILE")?;
+                let out = out.ok_or("bench-zenoh sub needs --out FILE")?;
                 mti_bridge::bench::subscribe(&s.bridge, count, &out)?;
                 Ok(())
             }
@@ -106,7 +109,7 @@ fn run(cli: Cli) -> Result<()> {
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed))
-        .context("installing the Ctrl-C / SIGTERM handler")?;
+        .map_err(|e| format!("installing the Ctrl-C / SIGTERM handler: {e}"))?;
     mti_bridge::app::run(&s, &cli.device, &stop)?;
     Ok(())
 }
