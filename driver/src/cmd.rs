@@ -1,7 +1,7 @@
 //! The command line of `mti-driver` ([`Cli`]) and what each command does ([`run`]):
-//! publishing from the configured source, `decode`, `list-ports`, `emulate`, `simulate` and
-//! `show-config`. The binary parses the command line and calls [`run`]; errors are typed
-//! ([`CmdError`]).
+//! publishing from the configured source, `decode`, `list-ports`, `simulate` and
+//! `show-config` (the emulator is its own binary, `mti-emulator`). The binary parses the
+//! command line and calls [`run`]; errors are typed ([`CmdError`]).
 
 // The doc comments of the command-line types are also their `--help` text, written for a
 // terminal: rustdoc reads `[driver]` as a link and `<device>` as a tag.
@@ -9,7 +9,6 @@
 
 use crate::config::{DriverConfig, DriverOverrides, SourceKind};
 use crate::device::{DeviceError, SetupRequest};
-use crate::emulator::{EmulatorConfig, EmulatorError, SentLogError};
 use crate::run::{Driver, RunError, open_recorder, record};
 use crate::sim::SimConfig;
 use crate::source::replay::{Passes, ReplaySource, Speed};
@@ -101,12 +100,6 @@ pub enum CmdError {
         /// What failed.
         source: crate::xbus::DecodeToJsonError,
     },
-    /// The emulator failed.
-    #[error(transparent)]
-    Emulator(#[from] EmulatorError),
-    /// The emulator's summary could not be written.
-    #[error(transparent)]
-    Summary(#[from] SentLogError),
     /// The configuration could not be written as TOML.
     #[error("writing the configuration: {0}")]
     ShowConfig(#[from] toml::ser::Error),
@@ -173,8 +166,6 @@ pub enum Command {
     },
     /// List the serial ports; Xsens devices (USB vendor 0x2639) are marked.
     ListPorts,
-    /// Emulate an MTi-10 on a pseudo-terminal whose slave LINK points to.
-    Emulate(Box<EmulateArgs>),
     /// Write a recording of the simulated MTi-10 as fast as the machine allows (raw, imu and
     /// truth, one session), for replays and tests; `--rate`, `--profile`, `--seed` apply.
     Simulate {
@@ -187,97 +178,12 @@ pub enum Command {
     },
 }
 
-/// `mti-driver emulate` options.
-#[derive(Debug, clap::Args)]
-pub struct EmulateArgs {
-    /// The symlink to create for the slave tty (removed on exit).
-    #[arg(long)]
-    pub pty: PathBuf,
-    /// Output rate at power-up, Hz (the driver sets its own).
-    #[arg(long, default_value_t = 100)]
-    pub rate: u16,
-    /// Motion of the simulated samples: static, drone or mixed.
-    #[arg(long, default_value = "static")]
-    pub profile: crate::sim::Profile,
-    /// Line rate at power-up, Bd.
-    #[arg(long, default_value_t = 115_200)]
-    pub baud: u32,
-    /// Seed of the samples and fault draws (default: random, logged).
-    #[arg(long)]
-    pub seed: Option<u64>,
-    /// Device clock error, ppm (its 10 kHz clock runs this much fast).
-    #[arg(long, default_value_t = 20.0)]
-    pub drift_ppm: f64,
-    /// Probability that an MTData2 frame gets one byte changed, 0–1.
-    #[arg(long, default_value_t = 0.0)]
-    pub corrupt_rate: f64,
-    /// Probability that an MTData2 frame is not sent, 0–1.
-    #[arg(long, default_value_t = 0.0)]
-    pub drop_rate: f64,
-    /// Probability that an MTData2 frame has one byte deleted, 0–1.
-    #[arg(long, default_value_t = 0.0)]
-    pub drop_bytes_rate: f64,
-    /// Probability that a false frame start (FA FF, a plausible MID, a length running into
-    /// the real frame) is written before an MTData2 frame, 0–1.
-    #[arg(long, default_value_t = 0.0)]
-    pub false_preamble_rate: f64,
-    /// Probability that 1..=--garbage-max random bytes are written before an MTData2
-    /// frame, 0–1.
-    #[arg(long, default_value_t = 0.0)]
-    pub garbage_rate: f64,
-    /// Most random bytes of one --garbage-rate flood, bytes.
-    #[arg(long, default_value_t = 64)]
-    pub garbage_max: usize,
-    /// Write every MTData2 frame in two parts 0.2 ms apart, cut at an offset that cycles
-    /// through 1..len-1 over successive frames.
-    #[arg(long)]
-    pub split_writes: bool,
-    /// Deliver in bursts like a USB-serial converter with this latency timer, ms (0: off).
-    #[arg(long, default_value_t = 0.0)]
-    pub burst_ms: f64,
-    /// With --burst-ms: bytes of a full USB packet, sent at once (62 as an FTDI chip; 0:
-    /// timer only).
-    #[arg(long, default_value_t = 62)]
-    pub usb_packet: usize,
-    /// The device id to answer ReqDID with, hex (several emulated devices side by side).
-    #[arg(long, default_value = "01600A3F")]
-    pub device_id: String,
-    /// Unplug (close the pty, remove the link) this many seconds after the start.
-    #[arg(long)]
-    pub unplug_after: Option<f64>,
-    /// Stay unplugged this many seconds, then link a new pty at the same path.
-    #[arg(long, default_value_t = 3.0)]
-    pub unplug_for: f64,
-    /// After the first unplug, unplug again every this many seconds (each time for
-    /// --unplug-for): an unplug/replug loop.
-    #[arg(long, requires = "unplug_after")]
-    pub unplug_every: Option<f64>,
-    /// Log every MTData2 frame produced, once its fate is known (JSON lines: pc, stf, t_ns,
-    /// the faults that hit it, see `mti_driver::emulator`).
-    #[arg(long)]
-    pub log_sent: Option<PathBuf>,
-    /// Write what the emulator did (frames, faults, unplugs, replugs, resets, lateness) to
-    /// this file as one JSON object when it stops (see `mti_driver::emulator::EmulatorStats`).
-    #[arg(long)]
-    pub summary: Option<PathBuf>,
-    /// Ignore this many GoToConfig while measuring (exercises the driver's Reset fallback).
-    #[arg(long, default_value_t = 0)]
-    pub ignore_goto_config: u32,
-    /// PacketCounter at power-up.
-    #[arg(long, default_value_t = 0)]
-    pub counter_start: u16,
-    /// SampleTimeFine at power-up, ticks (default: from the seed).
-    #[arg(long)]
-    pub stf_start: Option<u32>,
-}
-
 /// Runs the command line: a command, or publishing from the configured source until it ends,
 /// `--count` samples went out, or Ctrl-C / SIGTERM.
 pub fn run(cli: Cli) -> Result<(), CmdError> {
     match &cli.command {
         Some(Command::Decode { input }) => return decode(input),
         Some(Command::ListPorts) => return list_ports(),
-        Some(Command::Emulate(a)) => return emulate(&cli, a),
         Some(Command::Simulate { output, duration }) => return simulate(&cli, output, *duration),
         _ => {}
     }
@@ -437,127 +343,6 @@ fn install_stop() -> Result<Arc<AtomicBool>, CmdError> {
     let s = stop.clone();
     ctrlc::set_handler(move || s.store(true, Ordering::Relaxed))?;
     Ok(stop)
-}
-
-impl EmulateArgs {
-    /// The emulator's configuration from these options (checked) and the `[driver]` noise.
-    pub fn to_config(
-        &self,
-        noise: crate::sim::NoiseConfig,
-        seed: u64,
-    ) -> Result<EmulatorConfig, CmdError> {
-        let a = self;
-        for (name, p) in [
-            ("--corrupt-rate", a.corrupt_rate),
-            ("--drop-rate", a.drop_rate),
-            ("--drop-bytes-rate", a.drop_bytes_rate),
-            ("--false-preamble-rate", a.false_preamble_rate),
-            ("--garbage-rate", a.garbage_rate),
-        ] {
-            if !(0.0..=1.0).contains(&p) {
-                return Err(CmdError::option(
-                    format!("{name} {p}"),
-                    "must be between 0 and 1",
-                ));
-            }
-        }
-        check_range("command line", "--rate", a.rate, 1, 2000)?;
-        check_range("command line", "--drift-ppm", a.drift_ppm, -1000.0, 1000.0)?;
-        check_range("command line", "--burst-ms", a.burst_ms, 0.0, 1000.0)?;
-        check_range("command line", "--unplug-for", a.unplug_for, 0.0, 1e6)?;
-        if let Some(s) = a.unplug_after {
-            check_range("command line", "--unplug-after", s, 0.0, 1e6)?;
-        }
-        check_range("command line", "--garbage-max", a.garbage_max, 1, 65_536)?;
-        if let Some(s) = a.unplug_every {
-            check_range("command line", "--unplug-every", s, 0.0, 1e6)?;
-            if s <= a.unplug_for {
-                return Err(CmdError::option(
-                    format!("--unplug-every {s}"),
-                    format!("must be longer than --unplug-for {}", a.unplug_for),
-                ));
-            }
-        }
-        if crate::xbus::BaudCode::from_bps(a.baud).is_none() {
-            return Err(CmdError::option(
-                format!("--baud {}", a.baud),
-                "not a rate of the device",
-            ));
-        }
-        let device_id = crate::config::parse_device_id(&a.device_id).ok_or_else(|| {
-            CmdError::option(
-                format!("--device-id {:?}", a.device_id),
-                "not 1 to 8 hex digits",
-            )
-        })?;
-        Ok(EmulatorConfig {
-            link: a.pty.clone(),
-            rate_hz: a.rate,
-            profile: a.profile,
-            baud: a.baud,
-            seed,
-            drift_ppm: a.drift_ppm,
-            noise,
-            corrupt_rate: a.corrupt_rate,
-            drop_rate: a.drop_rate,
-            drop_bytes_rate: a.drop_bytes_rate,
-            false_preamble_rate: a.false_preamble_rate,
-            garbage_rate: a.garbage_rate,
-            garbage_max: a.garbage_max,
-            split_writes: a.split_writes,
-            burst_ms: a.burst_ms,
-            usb_packet: a.usb_packet,
-            unplug_after: a.unplug_after,
-            unplug_for: a.unplug_for,
-            unplug_every: a.unplug_every,
-            log_sent: a.log_sent.clone(),
-            ignore_goto_config: a.ignore_goto_config,
-            device_id,
-            counter_start: a.counter_start,
-            stf_start: a.stf_start,
-        })
-    }
-}
-
-/// `mti-driver emulate`.
-fn emulate(cli: &Cli, a: &EmulateArgs) -> Result<(), CmdError> {
-    let file = ConfigFile::load(cli.config.as_deref())?;
-    let driver: DriverConfig = file.section("driver")?;
-    let seed = a.seed.unwrap_or_else(rand::random);
-    let config = a.to_config(driver.noise, seed)?;
-    tracing::info!(seed, link = %a.pty.display(), "MTi-10 emulator");
-    let stop = install_stop()?;
-    let stats = crate::emulator::run(config, &stop)?;
-    tracing::info!(
-        frames = stats.frames,
-        corrupted = stats.corrupted,
-        dropped = stats.dropped,
-        byte_dropped = stats.byte_dropped,
-        unplugged = stats.unplugged,
-        line_dropped = stats.line_dropped,
-        false_preambles = stats.false_preambles,
-        garbage_bytes = stats.garbage_bytes,
-        split = stats.split,
-        unplugs = stats.unplugs,
-        replugs = stats.replugs,
-        resets = stats.resets,
-        redraws = stats.redraws,
-        unsettled = stats.unsettled,
-        withdrawn = stats.withdrawn,
-        overflow_bytes = stats.overflow_bytes,
-        mismatched_bytes = stats.mismatched_bytes,
-        unread_at_unplug = stats.unread_at_unplug,
-        waits = stats.lateness.waits,
-        late_waits = stats.lateness.late,
-        late_p50_us = stats.lateness.p50_ns / 1_000,
-        late_p99_us = stats.lateness.p99_ns / 1_000,
-        late_max_us = stats.lateness.max_ns / 1_000,
-        "emulator stopped"
-    );
-    if let Some(path) = &a.summary {
-        crate::emulator::write_summary(path, &stats)?;
-    }
-    Ok(())
 }
 
 /// `mti-driver simulate`: the simulator's samples, stamped as a device's would be (arrival =

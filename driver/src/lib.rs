@@ -6,7 +6,6 @@
 pub mod cmd;
 pub mod config;
 pub mod device;
-pub mod emulator;
 pub mod publisher;
 pub mod run;
 pub mod source;

@@ -1,4 +1,4 @@
-//! The serial path under test: the device emulator (`mti-driver emulate`) on a
+//! The serial path under test: the device emulator (`mti-emulator`) on a
 //! pseudo-terminal, the serial driver (`mti-driver --source serial`) on its slave, and a
 //! client of `mti/imu0/raw` in the test process; the emulator's `--log-sent` record of every
 //! frame it produced ([`Sent`]), the driver's counters from `mti/imu0/stats`, and the
@@ -16,25 +16,30 @@ use std::time::{Duration, Instant};
 const START_STOP_TIMEOUT: Duration = Duration::from_secs(5);
 
 /// What the emulator did (its `--summary` file): the emulator's own type.
-pub use mti_driver::emulator::EmulatorStats;
+pub use mti_emulator::EmulatorStats;
 /// One frame the emulator produced (a line of its `--log-sent` file), with the frame's fate:
 /// the emulator's own type.
-pub use mti_driver::emulator::SentFrame as Sent;
+pub use mti_emulator::SentFrame as Sent;
 
 /// Reads the emulator's `--log-sent` file; a line that is not a whole [`Sent`] is an error
 /// naming the line.
 pub fn read_sent(path: &Path) -> Result<Vec<Sent>> {
-    Ok(mti_driver::emulator::read_sent_log(path)?)
+    Ok(mti_emulator::read_sent_log(path)?)
 }
 
-/// Starts `mti-driver emulate --pty <instance dir>/tty` plus `args` in `inst`, and waits up
+/// Starts `mti-emulator --pty <instance dir>/tty` plus `args` in `inst`, and waits up
 /// to 5 s for the pty link to appear. Returns the emulator and the link's path.
 pub fn spawn_emulator(inst: &Instance, args: &[&str]) -> Result<(Proc, PathBuf)> {
     let link = inst.dir().join("tty");
-    let link_s = link.display().to_string();
-    let mut all = vec!["emulate", "--pty", &link_s];
+    // the command line from the emulator's options type: `--pty=LINK`
+    let options = mti_emulator::EmulatorOptions {
+        pty: link.clone(),
+        ..Default::default()
+    }
+    .to_args();
+    let mut all: Vec<&str> = options.iter().map(String::as_str).collect();
     all.extend_from_slice(args);
-    let emulator = inst.spawn("mti-driver", &all)?;
+    let emulator = inst.spawn("mti-emulator", &all)?;
     let deadline = Instant::now() + START_STOP_TIMEOUT;
     while std::fs::symlink_metadata(&link).is_err() {
         ensure!(
@@ -68,7 +73,7 @@ pub fn stop(p: &mut Proc) -> Result<()> {
 pub struct Setup<'a> {
     /// The emulator's `--seed`: the same seed gives the same faults.
     pub seed: u64,
-    /// Further `mti-driver emulate` options (baud rate, output rate, faults).
+    /// Further `mti-emulator` options (baud rate, output rate, faults).
     pub emulator: &'a [&'a str],
     /// Further `mti-driver --source serial` options (baud rate, rate).
     pub driver: &'a [&'a str],
@@ -175,7 +180,7 @@ pub fn run(setup: &Setup) -> Result<Run> {
     Ok(Run {
         samples,
         sent: read_sent(&sent)?,
-        emulator: mti_driver::emulator::read_summary(&summary)?,
+        emulator: mti_emulator::read_summary(&summary)?,
         driver_log: drv.log_text(),
         emulator_log: emulator.log_text(),
         device_info,

@@ -859,17 +859,16 @@ fn every_bad_command_line_is_refused_with_a_one_line_cause() -> Result<()> {
         ),
         case(
             "emulate into a missing folder",
-            "mti-driver",
-            &[&"--config", c, &"emulate", &"--pty", &link],
+            "mti-emulator",
+            &[&"--config", c, &"--pty", &link],
             &["link"],
         ),
         case(
             "emulate corrupt rate",
-            "mti-driver",
+            "mti-emulator",
             &[
                 &"--config",
                 c,
-                &"emulate",
                 &"--pty",
                 &d.join("l1"),
                 &"--corrupt-rate",
@@ -879,11 +878,10 @@ fn every_bad_command_line_is_refused_with_a_one_line_cause() -> Result<()> {
         ),
         case(
             "emulate drift nan",
-            "mti-driver",
+            "mti-emulator",
             &[
                 &"--config",
                 c,
-                &"emulate",
                 &"--pty",
                 &d.join("l2"),
                 &"--drift-ppm",
@@ -893,11 +891,10 @@ fn every_bad_command_line_is_refused_with_a_one_line_cause() -> Result<()> {
         ),
         case(
             "emulate burst inf",
-            "mti-driver",
+            "mti-emulator",
             &[
                 &"--config",
                 c,
-                &"emulate",
                 &"--pty",
                 &d.join("l3"),
                 &"--burst-ms",
@@ -907,11 +904,10 @@ fn every_bad_command_line_is_refused_with_a_one_line_cause() -> Result<()> {
         ),
         case(
             "emulate unplug negative",
-            "mti-driver",
+            "mti-emulator",
             &[
                 &"--config",
                 c,
-                &"emulate",
                 &"--pty",
                 &d.join("l4"),
                 &"--unplug-after=-1",
@@ -920,30 +916,14 @@ fn every_bad_command_line_is_refused_with_a_one_line_cause() -> Result<()> {
         ),
         case(
             "emulate rate 0",
-            "mti-driver",
-            &[
-                &"--config",
-                c,
-                &"emulate",
-                &"--pty",
-                &d.join("l5"),
-                &"--rate",
-                &"0",
-            ],
+            "mti-emulator",
+            &[&"--config", c, &"--pty", &d.join("l5"), &"--rate", &"0"],
             &["`--rate` = 0:"],
         ),
         case(
             "emulate baud",
-            "mti-driver",
-            &[
-                &"--config",
-                c,
-                &"emulate",
-                &"--pty",
-                &d.join("l6"),
-                &"--baud",
-                &"12345",
-            ],
+            "mti-emulator",
+            &[&"--config", c, &"--pty", &d.join("l6"), &"--baud", &"12345"],
             &["--baud 12345"],
         ),
         // mti-filter

@@ -192,10 +192,15 @@ fn doctor_on_fake_trees_names_each_problem_and_its_fix() -> Result<()> {
 /// Starts an emulated device on `<instance>/<name>` with `args`; waits for its link.
 fn emulator(inst: &Instance, name: &str, args: &[&str]) -> Result<(Proc, PathBuf)> {
     let link = inst.dir().join(name);
-    let link_s = link.display().to_string();
-    let mut all = vec!["emulate", "--pty", &link_s];
+    // the command line from the emulator's options type: `--pty=LINK`
+    let options = mti_emulator::EmulatorOptions {
+        pty: link.clone(),
+        ..Default::default()
+    }
+    .to_args();
+    let mut all: Vec<&str> = options.iter().map(String::as_str).collect();
     all.extend_from_slice(args);
-    let p = inst.spawn("mti-driver", &all)?;
+    let p = inst.spawn("mti-emulator", &all)?;
     let deadline = Instant::now() + Duration::from_secs(5);
     while std::fs::symlink_metadata(&link).is_err() {
         ensure!(Instant::now() < deadline, "no link: {}", p.log_text());

@@ -10,8 +10,8 @@ use mti_driver::device::handshake::{
     CONFIG_TRIES, Command, FIRST_WAKE_UP_NS, Finished, Goal, Handshake, PROBE_BAUDS,
 };
 use mti_driver::device::{DeviceError, SetupRequest, output};
-use mti_driver::emulator::mti10::{self, Action, Mti10, State};
 use mti_driver::xbus::{ErrorCode, FrameDecoder, Message, MtData2, Precision};
+use mti_emulator::mti10::{self, Action, Mti10, State};
 use std::collections::VecDeque;
 
 /// Virtual time the device runs alone before the host starts, ns.

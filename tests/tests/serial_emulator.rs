@@ -1,4 +1,4 @@
-//! The serial path end to end: `mti-driver emulate` on a pseudo-terminal, `mti-driver
+//! The serial path end to end: `mti-emulator` on a pseudo-terminal, `mti-driver
 //! --source serial` on its slave, a client on `mti/imu0/raw`. The no-loss-and-stamps tests
 //! run the acceptance: the estimator's settle time (three beat periods of the
 //! converter's timer against the sample clock plus 10 s, at least 60 s: 60–118 s), then 60 s
@@ -187,7 +187,7 @@ fn no_loss_and_stamps(rate: u32, burst_ms: u32, settle_s: f64, limit_ns: f64) ->
 }
 
 /// The emulator's converter: a 16 ms latency timer on a crystal 35 ppm slow, against a device
-/// clock 20 ppm fast (`driver/src/emulator`).
+/// clock 20 ppm fast (`emulator/src/link.rs`).
 const TIMER_NS: u64 = 16_000_000;
 const RELATIVE_DRIFT: f64 = 55e-6;
 
@@ -218,7 +218,7 @@ fn burst_settle_s(rate: u32) -> f64 {
 /// 100 µs. What remains after settling is the smallest pty + scheduler latency the bottoms
 /// see, a bias no estimator can see from the host: 40–60 µs p99 replayed from runs on a
 /// machine loaded to a load average of 7 (`SERIAL_TRACE_DIR`), before the emulator spun to its
-/// due instants (`driver/src/emulator/waker.rs`), which took its own wake-up latency out.
+/// due instants (`emulator/src/waker.rs`), which took its own wake-up latency out.
 const STAMP_P99_NS: f64 = 100_000.0;
 
 #[test]

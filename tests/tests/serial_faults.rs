@@ -1,4 +1,4 @@
-//! The serial fault matrix (issue 8, acceptance 3): the real `mti-driver emulate --pty`
+//! The serial fault matrix (issue 8, acceptance 3): the real `mti-emulator --pty`
 //! injects every serial-line fault it has, the real `mti-driver --source serial` reads it, a
 //! client in this process records every raw sample published. Asserted per run: no panic,
 //! every frame the emulator logged as clean was published, nothing else was (matched by

@@ -7,6 +7,8 @@
 //!   [`MtData2`] struct and the MTData2 encoder, all generated from one table of the data
 //!   types: adding a type is one row (see the [`mtdata2`] module docs).
 //! - [`messages`]: the typed [`Message`] of every MID, both directions.
+//! - [`output`]: the requestable outputs ([`output::Output`]), the output configuration built
+//!   from them and its wire arithmetic (frame length, line rate needed).
 //! - `json` (feature `json`): `decode_to_json`, the `mti-driver decode` tool.
 //!
 //! Nothing here panics on input bytes: malformed input yields typed errors or is skipped and
@@ -17,6 +19,7 @@ pub mod frame;
 pub mod json;
 pub mod messages;
 pub mod mtdata2;
+pub mod output;
 pub mod typical;
 
 pub use frame::{

@@ -11,7 +11,7 @@
 //! or it is unexplained. Frames before the first published sample, between two driver
 //! sessions (a restart) and after the last one are counted apart.
 
-use mti_driver::emulator::SentFrame;
+use mti_emulator::SentFrame;
 use serde::Serialize;
 use std::collections::{BTreeMap, VecDeque};
 

@@ -2,7 +2,7 @@
 //! line, and what it lost, restarted, took in latency and held in memory over time.
 //!
 //! In an isolated iceoryx2 instance (its own prefix and root path, removed at the end):
-//! `mti-driver emulate` (the MTi-10 emulator on a pseudo-terminal, with fault options and
+//! `mti-emulator` (the MTi-10 emulator on a pseudo-terminal, with fault options and
 //! `--log-sent`), `mti-filter`, and `mti-driver --source serial` on the emulator's tty, the
 //! last two restarted with backoff when they die; two consumers in this process
 //! ([`consumers`]): a fast one (every `raw` and `filtered` sample, event-driven) and a slow
@@ -76,7 +76,7 @@ pub struct SoakArgs {
     /// (default: from the clock, printed).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// An extra option for `mti-driver emulate` (repeat; `--emulator-arg=--drop-rate=0.01`);
+    /// An extra option for `mti-emulator` (repeat; `--emulator-arg=--drop-rate=0.01`);
     /// it replaces a default of the same name.
     #[arg(long, allow_hyphen_values = true)]
     pub emulator_arg: Vec<String>,
@@ -414,7 +414,6 @@ pub fn run(common: &Common, args: SoakArgs) -> Result<()> {
     let client = mti_client::Client::new(&common.device, &inst.transport)?;
     let counters = Counters::subscribe(&client)?;
     let mut emu_cmd = vec![
-        "emulate".to_owned(),
         "--pty".to_owned(),
         link.display().to_string(),
         "--log-sent".to_owned(),
@@ -424,8 +423,8 @@ pub fn run(common: &Common, args: SoakArgs) -> Result<()> {
     ];
     emu_cmd.extend(emu_faults.iter().cloned());
     let emu_refs: Vec<&str> = emu_cmd.iter().map(String::as_str).collect();
-    let emulator = inst.spawn(&driver_prog, &emu_refs)?;
-    let emulator_log = inst.dir().join(format!("mti-driver-{emulator}.log"));
+    let emulator = inst.spawn(&sibling("mti-emulator")?, &emu_refs)?;
+    let emulator_log = inst.dir().join(format!("mti-emulator-{emulator}.log"));
     let deadline = Instant::now() + Duration::from_secs(5);
     while std::fs::symlink_metadata(&link).is_err() {
         inst.proc(emulator)

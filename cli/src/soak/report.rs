@@ -72,7 +72,7 @@ pub struct Rss {
     pub driver: Option<f64>,
     /// `mti-filter`.
     pub filter: Option<f64>,
-    /// `mti-driver emulate`.
+    /// `mti-emulator`.
     pub emulator: Option<f64>,
     /// This `mti soak` process (the consumers and the ledger).
     pub mti: Option<f64>,

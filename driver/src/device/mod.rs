@@ -1,11 +1,13 @@
 //! The real MTi-10 over a serial port: opening and probing the port ([`port`]), the
 //! configuration handshake ([`control`]), and the output configuration built from `[driver]`
-//! ([`output`]).
+//! ([`output`], the codec's `mti_xbus::output`, shared with the emulator).
 
 pub mod control;
 pub mod doctor;
 pub mod handshake;
-pub mod output;
+/// The output configuration and its wire arithmetic: the crate `mti-xbus`'s module (here so
+/// that `mti_driver::device::output::…` paths stay).
+pub use mti_xbus::output;
 pub mod port;
 
 pub use control::{Connection, DeviceIdentity, DeviceInfo, SetupRequest};

@@ -4,7 +4,7 @@
 //! JSON object ([`write_summary`], [`read_summary`]). The types the emulator writes and the
 //! tests and `mti soak` read: nothing reads the emulator's log text.
 
-use super::EmulatorStats;
+use crate::EmulatorStats;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use thiserror::Error;

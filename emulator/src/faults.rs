@@ -24,7 +24,7 @@
 //! stream; only the rare draws that would make the damage ambiguous are drawn again (counted
 //! as redraws).
 
-use crate::xbus::frame::{BUS_ID, DEFAULT_MAX_PAYLOAD, EXTENDED_LEN, PREAMBLE};
+use mti_xbus::frame::{BUS_ID, DEFAULT_MAX_PAYLOAD, EXTENDED_LEN, PREAMBLE};
 use rand::Rng;
 use std::ops::Range;
 
@@ -335,7 +335,7 @@ fn false_frame_start(out: &mut Vec<u8>, frame_len: usize, rng: &mut impl Rng) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::xbus::{FrameDecoder, frame_bytes};
+    use mti_xbus::{FrameDecoder, frame_bytes};
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
 

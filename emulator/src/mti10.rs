@@ -1,8 +1,8 @@
 //! The MTi-10's message handling, without I/O: states, replies, output-configuration
 //! clamping and the bandwidth check.
 
-use crate::device::output;
-use crate::xbus::{
+use mti_xbus::output;
+use mti_xbus::{
     BaudCode, Configuration, ConfiguredDevice, DataType, DeviceId, ErrorCode, FirmwareRev, Message,
     OutputSetting,
 };
@@ -132,7 +132,7 @@ impl Mti10 {
             outputs: output::build(
                 supported_rate(rate_hz),
                 &output::Output::ALL,
-                crate::xbus::Precision::Float32,
+                mti_xbus::Precision::Float32,
             ),
             baud,
             pending_baud: None,
@@ -295,7 +295,7 @@ impl Mti10 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::xbus::{Precision, Xdi};
+    use mti_xbus::{Precision, Xdi};
 
     #[test]
     fn states_acks_and_errors() {

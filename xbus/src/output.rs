@@ -1,13 +1,19 @@
-//! Output configurations: what the driver asks the device for (built from `[driver]`), and
-//! the wire arithmetic (bytes per MTData2 frame, line rate needed) that both the driver and
-//! the emulator use.
+//! Output configurations: the outputs a host can request ([`Output`], in a [`PrecisionName`]),
+//! the SetOutputConfiguration built from them ([`build`]), and the wire arithmetic (bytes per
+//! MTData2 frame, line rate needed) that both the driver and the emulator use.
+//!
+//! With the feature `serde`, [`Output`] and [`PrecisionName`] are (de)serialised by the names
+//! of `driver.outputs` and `driver.precision`.
 
-use crate::xbus::{CoordSys, DataType, OutputSetting, Precision, Xdi};
-use serde::{Deserialize, Serialize};
+use crate::{CoordSys, DataType, OutputSetting, Precision, Xdi};
 
 /// One output the driver can request (`driver.outputs`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "snake_case")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename_all = "snake_case")
+)]
 pub enum Output {
     /// Acceleration, m/s².
     Acc,
@@ -57,10 +63,12 @@ impl Output {
 }
 
 /// The float precision of the requested outputs (`driver.precision`).
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize, clap::ValueEnum,
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename_all = "lowercase")
 )]
-#[serde(rename_all = "lowercase")]
 pub enum PrecisionName {
     /// IEEE-754 single, 4 bytes per value (default).
     #[default]
@@ -123,7 +131,7 @@ pub fn payload_len(settings: &[OutputSetting]) -> usize {
 /// Bytes on the wire of one MTData2 frame holding every output of `settings` (header,
 /// extended length when needed, checksum).
 pub fn frame_len(settings: &[OutputSetting]) -> usize {
-    crate::xbus::frame::wire_len(payload_len(settings))
+    crate::frame::wire_len(payload_len(settings))
 }
 
 /// Line rate (Bd, 10 bits per byte: start, 8 data, stop) that `settings` need at their packet

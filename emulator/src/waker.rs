@@ -1,13 +1,9 @@
-//! Waiting for the emulator's next due instant on time. A device's UART and a converter's
-//! latency timer have no scheduling latency; a process woken by a kernel timer does (5–100 µs
-//! on a virtual machine, more when its CPU has gone idle), and every microsecond of it would
-//! reach the host as transport delay that no stamp estimator can see. So the wait sleeps until
-//! a margin before the instant and spins the rest. The margin tracks the 90th percentile of
-//! how late the sleeps have been woken, within [`MIN_MARGIN_NS`]..=[`MAX_MARGIN_NS`], so the
-//! spinning costs about that margin per wake-up: at 2000 Hz on a 2 MBd line (a converter
-//! packet every 0.31 ms) the emulator took 13 % of a core without spinning, 39 % with a
-//! margin that jumped to each late wake-up (up to 200 µs). Lateness beyond the margin (a
-//! preempted emulator) is left, and counted.
+//! Waiting for the emulator's next due instant on time ([`Waker`]): the wait sleeps until a
+//! margin before the instant and spins the rest, so the emulator's own wake-up latency does
+//! not reach the host as transport delay. The margin tracks the 90th percentile of how late
+//! the sleeps have been woken, within [`MIN_MARGIN_NS`]..=[`MAX_MARGIN_NS`]; lateness beyond
+//! it (a preempted emulator) is left, and counted ([`Lateness`]). Why, and what it costs:
+//! `docs/emulator.md` and RELIABILITY.md.
 
 use mti_schemas::time::monotonic_ns;
 

@@ -1,134 +1,24 @@
-//! `mti-driver emulate`: an MTi-10 on a pseudo-terminal, at the byte level.
-//!
-//! The slave tty is reachable through a symlink (`--pty LINK`). The device boots with a
-//! WakeUp, waits 500 ms for WakeUpAck, then measures with its stored configuration; it
-//! answers the configuration messages ([`mti10`]), streams MTData2 holding exactly the
-//! applied outputs in their precisions, with samples from the [`Simulator`].
-//!
-//! Baud rate: a pty has none, so it is emulated. Bytes leave at the configured line rate
-//! (10 bits per byte, [`link`]), the bandwidth check gives Error 41, and the emulator reads
-//! the speed the driver set on the slave (TCGETS2): at another speed it neither hears the
-//! driver nor delivers bytes, as a real line would give only garbage. So probing and
-//! SetBaudrate + Reset behave as with a device.
-//!
-//! Timing: the emulator sleeps until shortly before each due instant (a sample, a converter
-//! tick, a byte leaving the UART) and spins the rest ([`waker`]), so its own wake-up latency
-//! does not reach the host as transport delay; the final log line says how late its waits
-//! still ended (`late_waits`, `late_p50_us`, `late_p99_us`, `late_max_us`).
-//!
-//! Unplug (`--unplug-after S --unplug-for S`, again every `--unplug-every S` if given): the
-//! cable is pulled: what is still in the UART or converter is lost and nothing more is
-//! written; what already reached the host's tty is left for the host to read (up to
-//! [`DRAIN_TIMEOUT_NS`]); then the pty is closed and the symlink removed, and after
-//! `--unplug-for` a new pty is linked at the same path. The device stays powered meanwhile
-//! (it keeps measuring, its PacketCounter keeps counting), as when the cable between the
-//! host and a separately powered IMU is pulled, so the gap is exactly measurable.
-//!
-//! Line faults, drawn per MTData2 frame ([`faults`]): `--drop-rate` (the frame is not sent),
-//! `--corrupt-rate` (one byte changed), `--drop-bytes-rate` (one byte deleted),
-//! `--false-preamble-rate` (a false frame start before it whose claimed length runs into
-//! it), `--garbage-rate`/`--garbage-max` (1…N random bytes before it), `--split-writes`
-//! (the frame is written in two parts, [`SPLIT_GAP_NS`] apart, cut at an offset that cycles
-//! through 1…len−1 over successive frames; with `--burst-ms` the converter's packets and
-//! timer make the writes, see [`link`]). Fault content is drawn so that a conforming decoder
-//! gets every intact frame and nothing else, with counts known exactly; the rare damage that
-//! could not be kept unambiguous is withdrawn and the frame logged intact ([`faults`]).
-//! Bytes the pty does not take (a host that stops reading for a second or more) void that
-//! promise for the frames right after them.
-//!
-//! `--log-sent FILE`: one JSON object per MTData2 frame the device produced, in order,
-//! written once its fate is known (the host read it, or it was lost):
-//! `{"pc":…, "stf":…, "t_ns":…, "corrupted":…, "dropped":…, "byte_dropped":…,
-//! "unplugged":…, "line_dropped":…, "garbage":…, "false_preamble":…, "split":…,
-//! "skipped_bytes":…, "bad_checksums":…, "bad_headers":…, "unread":…}`. `t_ns` is the true
-//! sample instant (`CLOCK_MONOTONIC` ns). The frame did not reach the host intact when any
-//! of `corrupted`, `dropped` (not sent), `byte_dropped`, `unplugged` (produced while
-//! unplugged, in flight when the cable was pulled, or produced after a replug before the
-//! host took the device out of measurement to set it up again) or `line_dropped` (bytes the
-//! pty did not take, or sent while the host's port ran at another speed) is true; otherwise
-//! it is clean and a conforming host gets it. `garbage` and `false_preamble` are the bytes
-//! written before it (not frames), `split` the offset it was cut at (0: not split);
-//! `skipped_bytes`, `bad_checksums`, `bad_headers` are what a conforming decoder counts
-//! while it reads this write (and what it resolves of the ones before). `unread`: the
-//! emulator stopped before the host read it.
+//! The emulator's I/O loop ([`run`]): the device model ([`crate::mti10`]) on a pseudo-terminal
+//! ([`crate::pty`]) behind the line model ([`crate::link`]), with the simulator's samples, the
+//! line faults ([`crate::faults`]), unplugs, the sent-frames log and the [`EmulatorStats`] it
+//! ends with. What it does and why: `docs/emulator.md`.
 
-pub mod faults;
-pub mod link;
-pub mod mti10;
-pub mod pty;
-pub mod sent;
-pub mod waker;
-
-use crate::sim::{NoiseConfig, Profile, SimConfig, Simulator};
-use crate::xbus::{DataType, FrameDecoder, Message, MtData2, OutputSetting, PacketValue};
-use faults::{FrameFaults, Injector};
-use link::{Burst, LinkModel};
+use crate::EmulatorConfig;
+use crate::faults::{FrameFaults, Injector};
+use crate::link::{Burst, LinkModel};
+use crate::mti10::{Action, Mti10, State};
+use crate::pty::{Link, Pty};
+use crate::sent::SentFrame;
 use mti_schemas::time::monotonic_ns;
-use mti10::{Action, Mti10, State};
-use pty::{Link, Pty};
+use mti_sim::{SimConfig, Simulator};
+use mti_xbus::{DataType, FrameDecoder, Message, MtData2, OutputSetting, PacketValue};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-pub use sent::{SentFrame, SentLogError, read_sent_log, read_summary, write_summary};
 use std::collections::VecDeque;
 use std::io::Write;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use thiserror::Error;
-
-/// Everything `mti-driver emulate` takes.
-#[derive(Debug, Clone, PartialEq)]
-pub struct EmulatorConfig {
-    /// The symlink to create for the slave tty.
-    pub link: PathBuf,
-    /// Output rate at power-up, Hz.
-    pub rate_hz: u16,
-    /// Motion of the simulated samples.
-    pub profile: Profile,
-    /// Line rate at power-up, Bd.
-    pub baud: u32,
-    /// Seed of the simulator and of the fault draws.
-    pub seed: u64,
-    /// Device clock error, ppm (its 10 kHz clock runs this much fast).
-    pub drift_ppm: f64,
-    /// Error levels of the simulator.
-    pub noise: NoiseConfig,
-    /// Probability that an MTData2 frame gets one byte changed (0–1).
-    pub corrupt_rate: f64,
-    /// Probability that an MTData2 frame is not sent (0–1).
-    pub drop_rate: f64,
-    /// Probability that an MTData2 frame has one of its bytes deleted (0–1).
-    pub drop_bytes_rate: f64,
-    /// Probability that a false frame start is written before an MTData2 frame (0–1).
-    pub false_preamble_rate: f64,
-    /// Probability that random bytes are written before an MTData2 frame (0–1).
-    pub garbage_rate: f64,
-    /// Most random bytes written at once, bytes (at least 1).
-    pub garbage_max: usize,
-    /// Write every MTData2 frame in two parts, cut at an offset cycling through 1…len−1.
-    pub split_writes: bool,
-    /// USB-serial converter latency timer, ms (0: no converter, each frame arrives when
-    /// its last byte is on the line).
-    pub burst_ms: f64,
-    /// Bytes of a full USB packet that the converter sends at once (0: timer only).
-    pub usb_packet: usize,
-    /// Unplug this long after the start, s.
-    pub unplug_after: Option<f64>,
-    /// Stay unplugged this long, s.
-    pub unplug_for: f64,
-    /// After the first unplug, unplug again this often, s (measured from one unplug to the
-    /// next; `None`: once).
-    pub unplug_every: Option<f64>,
-    /// Where to log the frames sent (JSON lines).
-    pub log_sent: Option<PathBuf>,
-    /// Ignore this many GoToConfig while measuring (to exercise the Reset fallback).
-    pub ignore_goto_config: u32,
-    /// The device id to answer with (several emulated devices side by side).
-    pub device_id: crate::xbus::DeviceId,
-    /// PacketCounter at power-up (to test wrapping soon).
-    pub counter_start: u16,
-    /// SampleTimeFine at power-up, ticks; `None`: from the seed.
-    pub stf_start: Option<u32>,
-}
 
 /// What can stop the emulator.
 #[derive(Debug, Error)]
@@ -151,11 +41,11 @@ pub enum EmulatorError {
     },
     /// A message could not be encoded.
     #[error("encoding: {0}")]
-    Encode(#[from] crate::xbus::MessageError),
+    Encode(#[from] mti_xbus::MessageError),
 }
 
 /// What the emulator did: its final log line, and the typed summary file (`--summary FILE`,
-/// [`sent::write_summary`]) that tests and `mti soak` read.
+/// [`crate::write_summary`]) that tests and `mti soak` read.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EmulatorStats {
@@ -165,7 +55,7 @@ pub struct EmulatorStats {
     pub corrupted: u64,
     /// Of those, not sent.
     pub dropped: u64,
-    /// Of those, lost to an unplug (see the module docs).
+    /// Of those, lost to an unplug (see `docs/emulator.md`).
     pub unplugged: u64,
     /// Of those, with one byte deleted.
     pub byte_dropped: u64,
@@ -183,11 +73,11 @@ pub struct EmulatorStats {
     pub replugs: u64,
     /// Times the device rebooted on a Reset command from the host.
     pub resets: u64,
-    /// Fault contents drawn again (see [`faults`]).
+    /// Fault contents drawn again (see [`crate::faults`]).
     pub redraws: u64,
-    /// Writes for which no draw met the rules of [`faults`] (should be 0).
+    /// Writes for which no draw met the rules of [`crate::faults`] (should be 0).
     pub unsettled: u64,
-    /// Damaged frames sent intact instead (see [`faults`]).
+    /// Damaged frames sent intact instead (see [`crate::faults`]).
     pub withdrawn: u64,
     /// Bytes the pty did not take (its queue was full).
     pub overflow_bytes: u64,
@@ -195,8 +85,8 @@ pub struct EmulatorStats {
     pub mismatched_bytes: u64,
     /// Bytes the host had not read when the pty was closed at an unplug.
     pub unread_at_unplug: u64,
-    /// How late the emulator's waits for its due instants ended ([`waker`]).
-    pub lateness: waker::Lateness,
+    /// How late the emulator's waits for its due instants ended ([`crate::waker`]).
+    pub lateness: crate::waker::Lateness,
 }
 
 /// What becomes of the pending frames the host has not read when they are settled.
@@ -279,11 +169,11 @@ struct Emulator {
 impl Emulator {
     fn device_ticks(&self, host_ns: u64) -> u64 {
         let dt = host_ns.saturating_sub(self.boot_ns) as f64;
-        (dt * (1.0 + self.cfg.drift_ppm * 1e-6) / 1e5) as u64
+        (dt * (1.0 + self.cfg.options.drift_ppm * 1e-6) / 1e5) as u64
     }
 
     fn host_ns_of_tick(&self, tick: u64) -> u64 {
-        self.boot_ns + (tick as f64 * 1e5 / (1.0 + self.cfg.drift_ppm * 1e-6)) as u64
+        self.boot_ns + (tick as f64 * 1e5 / (1.0 + self.cfg.options.drift_ppm * 1e-6)) as u64
     }
 
     fn period_ticks(&self) -> u64 {
@@ -297,12 +187,12 @@ impl Emulator {
         // this connection's byte counts start from 0 again
         self.settle_pending(u64::MAX, Settle::Unread)?;
         let err = |source| EmulatorError::Pty {
-            link: self.cfg.link.clone(),
+            link: self.cfg.options.pty.clone(),
             source,
         };
         let pty = Pty::open().map_err(err)?;
-        let link = Link::create(&self.cfg.link, pty.slave_path()).map_err(err)?;
-        tracing::info!(link = %self.cfg.link.display(), tty = %pty.slave_path().display(), "pty ready");
+        let link = Link::create(&self.cfg.options.pty, pty.slave_path()).map_err(err)?;
+        tracing::info!(link = %self.cfg.options.pty.display(), tty = %pty.slave_path().display(), "pty ready");
         self.conn = Some(Connected { pty, _link: link });
         self.decoder.clear();
         self.speed_checked_ns = 0;
@@ -363,7 +253,7 @@ impl Emulator {
         if let Some(log) = self.log.as_mut()
             && let Err(source) = log.write_all(rec.json_line().as_bytes())
         {
-            let path = self.cfg.log_sent.clone().unwrap_or_default();
+            let path = self.cfg.options.log_sent.clone().unwrap_or_default();
             return Err(EmulatorError::Log { path, source });
         }
         Ok(())
@@ -371,7 +261,7 @@ impl Emulator {
 
     /// The cable is pulled at `now`: what is in the UART and converter is lost.
     fn unplug(&mut self, now: u64) {
-        tracing::info!(for_s = self.cfg.unplug_for, "unplugged");
+        tracing::info!(for_s = self.cfg.options.unplug_for, "unplugged");
         self.plug = Plug::Draining { since: now };
         self.stats.unplugs += 1;
         self.line.clear();
@@ -408,7 +298,7 @@ impl Emulator {
         let upto = self.offered.saturating_sub(queued as u64);
         self.settle_pending(upto, Settle::Unplug)?;
         self.conn = None;
-        let replug_at = (since + (self.cfg.unplug_for * 1e9) as u64).max(now);
+        let replug_at = (since + (self.cfg.options.unplug_for * 1e9) as u64).max(now);
         self.plug = Plug::Out { replug_at };
         tracing::debug!(waited_ms = (now - since) / 1_000_000, "pty closed");
         Ok(())
@@ -440,7 +330,7 @@ impl Emulator {
             self.sim = Simulator::new(&SimConfig {
                 rate_hz: rate,
                 seed: self.cfg.seed,
-                profile: self.cfg.profile,
+                profile: self.cfg.options.profile,
                 noise: self.cfg.noise,
             });
         }
@@ -520,7 +410,7 @@ impl Emulator {
     fn sample_frame(&mut self, tick: u64) -> Result<(Vec<u8>, u16, u32), EmulatorError> {
         let s = self.sim.next_sample();
         let stf = self.stf0.wrapping_add(tick as u32);
-        let pc = self.cfg.counter_start.wrapping_add(self.pc);
+        let pc = self.cfg.options.counter_start.wrapping_add(self.pc);
         self.pc = self.pc.wrapping_add(1);
         let m = MtData2 {
             packet_counter: Some(pc),
@@ -536,7 +426,7 @@ impl Emulator {
             status_byte: Some(s.status_word as u8),
             delta_v: Some(s.acc.map(|a| a / self.sim.rate_hz())),
             delta_q: Some([1.0, 0.0, 0.0, 0.0]),
-            utc_time: Some(crate::xbus::UtcTime {
+            utc_time: Some(mti_xbus::UtcTime {
                 ns: 0,
                 year: 2024,
                 month: 1,
@@ -570,14 +460,14 @@ impl Emulator {
             payload.clear();
             for x in &xdis {
                 if let Some(v) = x.data_type().and_then(|t| m.value_of(t)) {
-                    let _ = crate::xbus::encode_packet(*x, &v, &mut payload);
+                    let _ = mti_xbus::encode_packet(*x, &v, &mut payload);
                 } else if x.data_type() == Some(DataType::PacketCounter) {
-                    let _ = crate::xbus::encode_packet(*x, &PacketValue::U16(pc), &mut payload);
+                    let _ = mti_xbus::encode_packet(*x, &PacketValue::U16(pc), &mut payload);
                 }
             }
         }
-        let frame = crate::xbus::frame_bytes(crate::xbus::mid::MT_DATA2, &payload)
-            .map_err(crate::xbus::MessageError::from)?;
+        let frame = mti_xbus::frame_bytes(mti_xbus::mid::MT_DATA2, &payload)
+            .map_err(mti_xbus::MessageError::from)?;
         Ok((frame, pc, stf))
     }
 
@@ -590,12 +480,12 @@ impl Emulator {
             let (frame, pc, stf) = self.sample_frame(tick)?;
             self.next_tick = Some(tick + self.period_ticks());
             let rng = &mut self.rng;
-            let dropped = rng.random::<f64>() < self.cfg.drop_rate;
-            let corrupted = !dropped && rng.random::<f64>() < self.cfg.corrupt_rate;
-            let byte_dropped = !dropped && chance(rng, self.cfg.drop_bytes_rate);
-            let false_preamble = !dropped && chance(rng, self.cfg.false_preamble_rate);
-            let garbage = if !dropped && chance(rng, self.cfg.garbage_rate) {
-                rng.random_range(1..=self.cfg.garbage_max.max(1))
+            let dropped = rng.random::<f64>() < self.cfg.options.drop_rate;
+            let corrupted = !dropped && rng.random::<f64>() < self.cfg.options.corrupt_rate;
+            let byte_dropped = !dropped && chance(rng, self.cfg.options.drop_bytes_rate);
+            let false_preamble = !dropped && chance(rng, self.cfg.options.false_preamble_rate);
+            let garbage = if !dropped && chance(rng, self.cfg.options.garbage_rate) {
+                rng.random_range(1..=self.cfg.options.garbage_max.max(1))
             } else {
                 0
             };
@@ -639,7 +529,7 @@ impl Emulator {
                 }
                 self.pushed += w.bytes.len() as u64;
                 let frame_len = w.bytes.len() - w.frame_start;
-                if self.cfg.split_writes && frame_len >= 2 {
+                if self.cfg.options.split_writes && frame_len >= 2 {
                     let k = 1 + (self.split_count % (frame_len as u64 - 1)) as usize;
                     self.split_count += 1;
                     self.stats.split += 1;
@@ -727,13 +617,13 @@ pub fn run(cfg: EmulatorConfig, stop: &AtomicBool) -> Result<EmulatorStats, Emul
     let now = monotonic_ns();
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     rng.set_stream(7);
-    let burst = (cfg.burst_ms > 0.0).then(|| Burst {
-        period_ns: cfg.burst_ms * 1e6,
-        phase_ns: now + rng.random_range(0..((cfg.burst_ms * 1e6) as u64).max(1)),
-        packet: cfg.usb_packet,
+    let burst = (cfg.options.burst_ms > 0.0).then(|| Burst {
+        period_ns: cfg.options.burst_ms * 1e6,
+        phase_ns: now + rng.random_range(0..((cfg.options.burst_ms * 1e6) as u64).max(1)),
+        packet: cfg.options.usb_packet,
         drift: -35e-6,
     });
-    let log = match &cfg.log_sent {
+    let log = match &cfg.options.log_sent {
         Some(p) => Some(std::io::BufWriter::new(std::fs::File::create(p).map_err(
             |source| EmulatorError::Log {
                 path: p.clone(),
@@ -742,18 +632,18 @@ pub fn run(cfg: EmulatorConfig, stop: &AtomicBool) -> Result<EmulatorStats, Emul
         )?)),
         None => None,
     };
-    let mut dev = Mti10::new(cfg.rate_hz, cfg.baud, now);
-    dev.ignore_goto_config = cfg.ignore_goto_config;
+    let mut dev = Mti10::new(cfg.options.rate, cfg.options.baud, now);
+    dev.ignore_goto_config = cfg.options.ignore_goto_config;
     dev.device_id = cfg.device_id;
     let sim = Simulator::new(&SimConfig {
         rate_hz: f64::from(dev.packet_rate().unwrap_or(100)),
         seed: cfg.seed,
-        profile: cfg.profile,
+        profile: cfg.options.profile,
         noise: cfg.noise,
     });
-    let stf0 = cfg.stf_start.unwrap_or_else(|| rng.random());
+    let stf0 = cfg.options.stf_start.unwrap_or_else(|| rng.random());
     let mut e = Emulator {
-        line: LinkModel::new(cfg.baud, burst),
+        line: LinkModel::new(cfg.options.baud, burst),
         dev,
         conn: None,
         decoder: FrameDecoder::new(),
@@ -781,9 +671,9 @@ pub fn run(cfg: EmulatorConfig, stop: &AtomicBool) -> Result<EmulatorStats, Emul
     };
     e.open_pty()?;
     let start = now;
-    let mut unplug_at = e.cfg.unplug_after.map(|s| start + (s * 1e9) as u64);
+    let mut unplug_at = e.cfg.options.unplug_after.map(|s| start + (s * 1e9) as u64);
     let mut last_flush = now;
-    let mut waker = waker::Waker::new();
+    let mut waker = crate::waker::Waker::new();
     while !stop.load(Ordering::Relaxed) {
         let now = monotonic_ns();
         if let Some(t) = unplug_at
@@ -792,7 +682,7 @@ pub fn run(cfg: EmulatorConfig, stop: &AtomicBool) -> Result<EmulatorStats, Emul
             if e.plug == Plug::In {
                 e.unplug(now);
             }
-            unplug_at = e.cfg.unplug_every.map(|s| t + (s * 1e9) as u64);
+            unplug_at = e.cfg.options.unplug_every.map(|s| t + (s * 1e9) as u64);
         }
         e.drain(now)?;
         if let Plug::Out { replug_at } = e.plug
@@ -836,7 +726,7 @@ pub fn run(cfg: EmulatorConfig, stop: &AtomicBool) -> Result<EmulatorStats, Emul
     e.stats.lateness = waker.lateness();
     let upto = e.read_upto();
     e.settle_pending(upto, Settle::Unread)?;
-    if let (Some(l), Some(path)) = (e.log.as_mut(), e.cfg.log_sent.clone()) {
+    if let (Some(l), Some(path)) = (e.log.as_mut(), e.cfg.options.log_sent.clone()) {
         l.flush()
             .map_err(|source| EmulatorError::Log { path, source })?;
     }
