@@ -25,6 +25,10 @@
 //!   steady-state gain is that smoother's. So the filter gives up smoothing as soon as a
 //!   motion makes it cost accuracy, and at rest it smooths as long as the data supports.
 
+use realfft::num_complex::Complex;
+use realfft::{RealFftPlanner, RealToComplex};
+use std::sync::Arc;
+
 /// Smoothing time constants of the bank, s (0: the raw measurement).
 pub const BANK_TAU_S: [f64; BANK] = [
     0.0, 0.005, 0.02, 0.08, 0.32, 1.28, 5.12, 20.48, 81.92, 327.68,
@@ -69,70 +73,55 @@ const FLOOR_QUANTILE: usize = BAND / 4;
 /// quantile of per-bin means that each scatter by 1/√M around the noise level.
 const Z_QUARTER: f64 = 0.674;
 
-/// Constants of the spectral floor: the Hann window and the FFT's tables.
-#[derive(Debug, Clone, PartialEq)]
+/// Constants of the spectral floor: the Hann window and the planned real FFT of a block.
+#[derive(Clone)]
 pub(crate) struct SpectralConsts {
     hann: [f64; BLOCK],
     /// Σ w².
     hann_power: f64,
-    /// e^(−2πi k/BLOCK) for k < BLOCK/2, (re, im).
-    twiddle: [(f64, f64); BLOCK / 2],
-    bitrev: [u8; BLOCK],
+    /// The forward real FFT of [`BLOCK`] samples (`realfft`, planned once).
+    fft: Arc<dyn RealToComplex<f64>>,
+}
+
+impl std::fmt::Debug for SpectralConsts {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SpectralConsts")
+            .field("block", &BLOCK)
+            .field("hann_power", &self.hann_power)
+            .finish_non_exhaustive()
+    }
 }
 
 impl SpectralConsts {
-    /// The tables.
+    /// The window and the plan.
     pub fn new() -> Self {
         let n = BLOCK as f64;
         let hann: [f64; BLOCK] = std::array::from_fn(|i| {
             0.5 * (1.0 - (2.0 * std::f64::consts::PI * i as f64 / n).cos())
         });
-        let twiddle = std::array::from_fn(|k| {
-            let a = -2.0 * std::f64::consts::PI * k as f64 / n;
-            (a.cos(), a.sin())
-        });
-        let bits = BLOCK.trailing_zeros();
-        let bitrev = std::array::from_fn(|i| ((i as u32).reverse_bits() >> (32 - bits)) as u8);
         Self {
             hann_power: hann.iter().map(|w| w * w).sum(),
             hann,
-            twiddle,
-            bitrev,
+            fft: RealFftPlanner::<f64>::new().plan_fft_forward(BLOCK),
         }
     }
 
     /// The periodogram of a block over the band, scaled so that white noise of variance R
-    /// reads R in every bin on average, u².
+    /// reads R in every bin on average, u²; `None` if the FFT refuses its buffers (it cannot
+    /// with these lengths).
     #[cold]
-    fn band(&self, block: &[f64; BLOCK]) -> [f64; BAND] {
+    fn band(&self, block: &[f64; BLOCK]) -> Option<[f64; BAND]> {
         let mean = block.iter().sum::<f64>() / BLOCK as f64;
-        let mut re = [0.0; BLOCK];
-        let mut im = [0.0; BLOCK];
-        for i in 0..BLOCK {
-            re[self.bitrev[i] as usize] = (block[i] - mean) * self.hann[i];
-        }
-        let mut len = 2;
-        while len <= BLOCK {
-            let half = len / 2;
-            let step = BLOCK / len;
-            for start in (0..BLOCK).step_by(len) {
-                for k in 0..half {
-                    let (wr, wi) = self.twiddle[k * step];
-                    let (a, b) = (start + k, start + k + half);
-                    let tr = wr * re[b] - wi * im[b];
-                    let ti = wr * im[b] + wi * re[b];
-                    re[b] = re[a] - tr;
-                    im[b] = im[a] - ti;
-                    re[a] += tr;
-                    im[a] += ti;
-                }
-            }
-            len *= 2;
-        }
-        std::array::from_fn(|j| {
-            let k = BAND_FIRST + j;
-            (re[k] * re[k] + im[k] * im[k]) / self.hann_power
-        })
+        let mut windowed: [f64; BLOCK] = std::array::from_fn(|i| (block[i] - mean) * self.hann[i]);
+        let mut spectrum = [Complex::new(0.0, 0.0); BLOCK / 2 + 1];
+        let mut scratch = [Complex::new(0.0, 0.0); BLOCK];
+        let scratch = scratch.get_mut(..self.fft.get_scratch_len())?;
+        self.fft
+            .process_with_scratch(&mut windowed, &mut spectrum, scratch)
+            .ok()?;
+        Some(std::array::from_fn(|j| {
+            spectrum[BAND_FIRST + j].norm_sqr() / self.hann_power
+        }))
     }
 }
 
@@ -158,14 +147,28 @@ pub(crate) struct BankConsts {
     pub white: [f64; BANK],
 }
 
+/// `x` limited to [`lo`, `hi`] by two selects, which compile to plain `maxsd`/`minsd` where
+/// `f64::max`/`min` need a NaN fix-up: a NaN maps to `lo`, as with `x.max(lo).min(hi)`.
+#[inline(always)]
+pub(crate) fn clamp_sel(x: f64, lo: f64, hi: f64) -> f64 {
+    let x = if x > lo { x } else { lo };
+    if x < hi { x } else { hi }
+}
+
+/// The smaller of `a` and `b` by a select (`b` if `a` is NaN).
+#[inline(always)]
+fn min_sel(a: f64, b: f64) -> f64 {
+    if a < b { a } else { b }
+}
+
 /// Q/R whose steady-state local-level gain is `k`: K²/(1 − K), at most [`RAW_Q_OVER_R`].
 #[inline]
 pub(crate) fn q_over_r(k: f64) -> f64 {
-    if k >= 1.0 {
-        RAW_Q_OVER_R
-    } else {
-        (k * k / (1.0 - k)).min(RAW_Q_OVER_R)
-    }
+    // both sides computed, so that the choice is a select (k = 1, the raw smoother, and a
+    // long one alternate as data)
+    let below = 1.0 - k;
+    let q = min_sel(k * k / below, RAW_Q_OVER_R);
+    if below > 0.0 { q } else { RAW_Q_OVER_R }
 }
 
 impl BankConsts {
@@ -182,6 +185,30 @@ impl BankConsts {
             white: k.map(|k| 2.0 * (1.0 - k) * (1.0 - k) / (2.0 - k) + 2.0 * k),
         }
     }
+}
+
+/// One axis's bank after [`Learner::score`], for [`Learner::choose`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct BankScores {
+    /// Each smoother's long-window score, u².
+    long: [f64; BANK],
+    /// The gain every smoother applied to this sample: its K_j, or a growing mean's 1/n while
+    /// that is larger.
+    used: [f64; BANK],
+    /// How far above the best short-window score a smoother is still admitted, u².
+    margin: f64,
+    /// Whether the scores are too young to choose by (the longest smoother holds).
+    warm: bool,
+}
+
+impl BankScores {
+    /// Scores of an axis that did not run its bank this sample.
+    pub const NONE: Self = Self {
+        long: [0.0; BANK],
+        used: [0.0; BANK],
+        margin: 0.0,
+        warm: true,
+    };
 }
 
 /// The learning state of one axis.
@@ -292,14 +319,15 @@ impl Learner {
             self.blocks = self.blocks.saturating_add(1);
             let young = self.blocks <= YOUNG_BLOCKS;
             let weight = BLOCK_WEIGHT.max(1.0 / f64::from(self.blocks));
-            for (m, p) in self.psd.iter_mut().zip(spectral.band(&self.block)) {
+            let band = spectral.band(&self.block).unwrap_or(self.psd);
+            for (m, p) in self.psd.iter_mut().zip(band) {
                 let p = if young { p } else { p.min(3.0 * *m) };
                 let next = *m + weight * (p - *m);
                 // max/min also map a NaN to the bound
                 *m = next.max(r_min).min(r_max);
             }
             let mut sorted = self.psd;
-            sorted.sort_unstable_by(f64::total_cmp);
+            sorted.select_nth_unstable_by(FLOOR_QUANTILE, f64::total_cmp);
             // each bin's mean holds about M blocks' worth (a plain mean of `blocks`, then
             // an exponential one of (2 − w)/w), so white noise scatters it by 1/√M and its
             // quartile sits 0.674/√M low
@@ -328,8 +356,8 @@ impl Learner {
             let w = 1.0 / (f64::from(self.diff_n) + NOISE_PRIOR);
             for (mean, d) in self.power.iter_mut().zip(d) {
                 let m = *mean + w * (d * d - *mean);
-                // max/min also map a NaN to the bound
-                *mean = m.max(r_min).min(r_max);
+                // also maps a NaN to the bound
+                *mean = clamp_sel(m, r_min, r_max);
             }
             let mean = 0.5 * (self.power[0] + self.power[1]);
             return Some(self.combine(mean));
@@ -338,16 +366,15 @@ impl Learner {
         // a tenth of the samples hit by heel strikes or impacts move it by a tenth of a
         // quantile, where they would double a mean
         // larger steps while young, to reach the level fast from a wrong prior
-        let step = (1.0 - b)
-            .max(MEDIAN_STEP_MIN)
-            .max((4.0 * self.score_weight).min(0.1));
+        let step = clamp_sel(1.0 - b, MEDIAN_STEP_MIN, f64::INFINITY);
+        let step = clamp_sel(min_sel(4.0 * self.score_weight, 0.1), step, f64::INFINITY);
         for (power, d) in self.power.iter_mut().zip(d) {
             let above = d * d * CHI2_1_MEDIAN_INV > *power;
             let p = *power * if above { 1.0 + step } else { 1.0 - step };
-            // max/min also map a NaN to the bound
-            *power = p.max(r_min).min(r_max);
+            // also maps a NaN to the bound
+            *power = clamp_sel(p, r_min, r_max);
         }
-        Some(self.combine(self.power[0].min(self.power[1])))
+        Some(self.combine(min_sel(self.power[0], self.power[1])))
     }
 
     /// R̂ from the differences' estimate `diff` and the spectral floor: before the first
@@ -357,16 +384,17 @@ impl Learner {
     #[inline]
     fn combine(&self, diff: f64) -> f64 {
         match self.blocks {
-            0 => diff.min(self.prior),
+            0 => min_sel(diff, self.prior),
             b if b <= YOUNG_BLOCKS => self.floor,
-            _ => diff.min(self.floor),
+            _ => min_sel(diff, self.floor),
         }
     }
 
-    /// Runs the bank on measurement `z` with noise `r`; returns the gain the chosen smoother
-    /// applied to `z` (while it is young, a growing mean's 1/n rather than its K_j).
+    /// The bank's first stage on measurement `z` with noise `r`: every smoother steps and its
+    /// scores move. The engine runs it on all six axes before their [`Learner::choose`], so
+    /// that the six choices, each a chain of reductions, overlap in the processor.
     #[inline]
-    pub fn bank(&mut self, z: f64, r: f64, c: &BankConsts) -> f64 {
+    pub fn score(&mut self, z: f64, r: f64, c: &BankConsts) -> BankScores {
         let young = self.score_weight;
         self.score_weight = young / (1.0 + young);
         // every smoother starts as the same growing mean (gain 1/n, the first sample
@@ -374,7 +402,11 @@ impl Learner {
         let growing = self.score_weight;
         // while young, the short window weighs its last n/2 samples or so, not all n: a step at
         // the start would otherwise count against the long smoothers for the whole window
-        let w_short = c.w_short.max((YOUNG_RECENCY * young).min(1.0));
+        let w_short = clamp_sel(
+            min_sel(YOUNG_RECENCY * young, 1.0),
+            c.w_short,
+            f64::INFINITY,
+        );
         let w_long = c.w_long;
         self.long_prior *= 1.0 - w_long;
         let prior = self.long_prior;
@@ -396,6 +428,21 @@ impl Learner {
             self.risk[j] = self.sq[j] + two_r * k;
             long[j] = self.sq_long[j] + prior_r * c.white[j] + young_r * k;
         }
+        // While the short window holds few samples its scores are noisy (a standard error of
+        // about R̂/√n between the raw and a long smoother), so the margin starts wider.
+        BankScores {
+            long,
+            used,
+            margin: (c.margin + YOUNG_MARGIN * young.sqrt()) * r,
+            warm: young > WARM_WEIGHT,
+        }
+    }
+
+    /// The bank's second stage: picks the smoother from `s` (this axis's [`Learner::score`]
+    /// of this sample) and returns the gain it applied to the sample (while it is young, a
+    /// growing mean's 1/n rather than its K_j).
+    #[inline]
+    pub fn choose(&mut self, s: &BankScores) -> f64 {
         // selects, not branches: which smoother wins is data, and mispredicted branches
         // cost more than the arithmetic
         let mut best_short = self.risk[0];
@@ -403,13 +450,11 @@ impl Learner {
             best_short = if risk < best_short { risk } else { best_short };
         }
         // among the smoothers the short window admits, the best long-window score; a tie
-        // (young smoothers are still the same growing mean) goes to the longer one. While
-        // the short window holds few samples its scores are noisy (a standard error of about
-        // R̂/√n between the raw and a long smoother), so the margin starts wider.
-        let admit = best_short + (c.margin + YOUNG_MARGIN * young.sqrt()) * r;
+        // (young smoothers are still the same growing mean) goes to the longer one
+        let admit = best_short + s.margin;
         let mut best = 0;
         let mut best_long = f64::INFINITY;
-        for (j, (&short, &long)) in self.risk.iter().zip(&long).enumerate() {
+        for (j, (&short, &long)) in self.risk.iter().zip(&s.long).enumerate() {
             let take = (short <= admit) & (long <= best_long);
             best = if take { j } else { best };
             best_long = if take { long } else { best_long };
@@ -417,11 +462,9 @@ impl Learner {
         // while R̂ is still settling from its prior, the scores compare against a wrong R̂
         // (the raw smoother's score is 2·R̂): hold the longest smoother, the filter's own
         // growing mean, and let α follow a motion
-        if young > WARM_WEIGHT {
-            best = BANK - 1;
-        }
+        let best = if s.warm { BANK - 1 } else { best };
         self.best = best;
-        used[best]
+        s.used[best]
     }
 }
 
