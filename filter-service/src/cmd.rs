@@ -74,6 +74,7 @@ pub struct Cli {
     /// full speed; a stuck consumer then stalls the service).
     #[arg(long)]
     pub lossless: bool,
+    /// A command besides the service (none: run the service).
     #[command(subcommand)]
     pub command: Option<Command>,
 }

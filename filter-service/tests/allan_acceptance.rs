@@ -17,7 +17,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
 mod support {
-    pub mod records;
+    pub(crate) mod records;
 }
 
 const FS: f64 = 100.0;

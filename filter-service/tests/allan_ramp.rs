@@ -9,7 +9,7 @@ use mti_filter::allan::trend::chance_slope_sd;
 use mti_filter::allan::{AllanOptions, AxisAllan, analyse_axis};
 
 mod support {
-    pub mod records;
+    pub(crate) mod records;
 }
 
 const FS: f64 = 100.0;

@@ -48,7 +48,7 @@ pub(crate) struct Axis {
 
 impl Axis {
     /// An axis without state.
-    pub const EMPTY: Axis = Axis {
+    pub(crate) const EMPTY: Axis = Axis {
         x: [0.0; 2],
         p: [0.0; 3],
         r: 0.0,
@@ -65,7 +65,7 @@ impl Axis {
     };
 
     /// A fresh axis at state `x0` with covariance p0·I and the prior noise figures.
-    pub fn start(x0: f64, p0: f64, r0: f64, q: [f64; 2], b: f64, b_q: f64) -> Axis {
+    pub(crate) fn start(x0: f64, p0: f64, r0: f64, q: [f64; 2], b: f64, b_q: f64) -> Axis {
         Axis {
             x: [x0, 0.0],
             p: [p0, 0.0, p0],
@@ -85,19 +85,19 @@ impl Axis {
 
     /// Output y = H x̂, u.
     #[inline]
-    pub fn output(&self) -> f64 {
+    pub(crate) fn output(&self) -> f64 {
         self.x[0] + self.x[1]
     }
 
     /// H P Hᵀ, u².
     #[inline]
-    pub fn hph(&self) -> f64 {
+    pub(crate) fn hph(&self) -> f64 {
         self.p[0] + 2.0 * self.p[1] + self.p[2]
     }
 
     /// Step 1: x⁻ = A x̂ + q̂, P⁻ = A P Aᵀ + Q̂, `pr.n` times (closed form for n > 1).
     #[inline]
-    pub fn predict(&mut self, pr: &Predict) {
+    pub(crate) fn predict(&mut self, pr: &Predict) {
         let qa = self.q[0] * pr.q_scale;
         let qb = self.q[1] * pr.q_scale;
         let phi = pr.phi;
@@ -131,13 +131,13 @@ impl Axis {
 
     /// Step 5's forgetting weight d_k = (1 − b)/(1 − b^(k+1)) for the next R̂ update.
     #[inline]
-    pub fn next_d(&mut self, b: f64) -> f64 {
+    pub(crate) fn next_d(&mut self, b: f64) -> f64 {
         forgetting(b, &mut self.r_pow)
     }
 
     /// The same for the Q̂ / q̂ sequence.
     #[inline]
-    pub fn next_dq(&mut self, b_q: f64) -> f64 {
+    pub(crate) fn next_dq(&mut self, b_q: f64) -> f64 {
         forgetting(b_q, &mut self.q_pow)
     }
 
@@ -146,13 +146,13 @@ impl Axis {
     /// P = (I − KH) P̃ (I − KH)ᵀ + K r Kᵀ, written as the sum of three PSD terms
     /// (I − KH) P⁻ (I − KH)ᵀ + (1 − α)α r²/(s (s + α r)²)·u uᵀ + r K Kᵀ. Returns K v.
     #[inline]
-    pub fn update(&mut self, alpha: f64, r: f64, v: f64, s: f64) -> [f64; 2] {
+    pub(crate) fn update(&mut self, alpha: f64, r: f64, v: f64, s: f64) -> [f64; 2] {
         self.update_with(alpha, r, v, s, 1.0 / (s + alpha * r))
     }
 
     /// [`Axis::update`] with `inv` = 1/(s + α r) computed by the caller.
     #[inline]
-    pub fn update_with(&mut self, alpha: f64, r: f64, v: f64, s: f64, inv: f64) -> [f64; 2] {
+    pub(crate) fn update_with(&mut self, alpha: f64, r: f64, v: f64, s: f64, inv: f64) -> [f64; 2] {
         let [p00, p01, p11] = self.p;
         let u0 = p00 + p01;
         let u1 = p01 + p11;
@@ -190,7 +190,7 @@ impl Axis {
 
     /// Whether |a|, |b| ≤ `x_bound` (so finite), P is finite and tr P ≤ `p_bound`.
     #[inline]
-    pub fn healthy(&self, x_bound: f64, p_bound: f64) -> bool {
+    pub(crate) fn healthy(&self, x_bound: f64, p_bound: f64) -> bool {
         let tr = self.p[0] + self.p[2];
         self.x[0].abs() <= x_bound
             && self.x[1].abs() <= x_bound

@@ -90,7 +90,7 @@ pub(crate) struct Core {
 
 impl Core {
     /// Validates `config` and resolves its parameters at `rate_hz`.
-    pub fn new(config: &FilterConfig, rate_hz: f64, mode: Mode) -> Result<Core, BuildError> {
+    pub(crate) fn new(config: &FilterConfig, rate_hz: f64, mode: Mode) -> Result<Core, BuildError> {
         if !(rate_hz.is_finite() && rate_hz > 0.0) {
             return Err(BuildError::Rate(rate_hz));
         }
@@ -129,12 +129,12 @@ impl Core {
     }
 
     /// The resolved parameters of gyr (0) and acc (1).
-    pub fn params(&self) -> &[TriadResolved; 2] {
+    pub(crate) fn params(&self) -> &[TriadResolved; 2] {
         &self.params
     }
 
     /// A snapshot of axis `i` (0–2 gyr x, y, z; 3–5 acc x, y, z), `None` past 5.
-    pub fn axis_state(&self, i: usize) -> Option<AxisSnapshot> {
+    pub(crate) fn axis_state(&self, i: usize) -> Option<AxisSnapshot> {
         let a = self.axes.get(i)?;
         Some(AxisSnapshot {
             x: a.x,
@@ -153,7 +153,7 @@ impl Core {
     }
 
     /// Re-initialises every axis from a first measurement and writes its output.
-    pub fn init(&mut self, gyr: &[f64; 3], acc: &[f64; 3], out: &mut StepOutput) {
+    pub(crate) fn init(&mut self, gyr: &[f64; 3], acc: &[f64; 3], out: &mut StepOutput) {
         out.flags = 0;
         self.t2_mean = [1.0; 6];
         for (t, z) in [gyr, acc].into_iter().enumerate() {
@@ -175,7 +175,7 @@ impl Core {
     /// One step (steps 1–6 on all six axes, with the robustness rules). Each stage runs over
     /// the six axes before the next starts, so that their independent dependency chains
     /// (two divisions each) overlap in the processor.
-    pub fn step(&mut self, input: &StepInput, out: &mut StepOutput) {
+    pub(crate) fn step(&mut self, input: &StepInput, out: &mut StepOutput) {
         let mut flags = if input.missed > 0 { fl::GAP } else { 0 };
         let n = input.missed.saturating_add(1);
         let mut dt = input.dt_s / f64::from(n);

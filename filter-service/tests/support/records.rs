@@ -8,7 +8,14 @@ use rand_distr::StandardNormal;
 /// White noise of density `n` (u/√Hz) plus rate random walk `k` (u/√s) plus a rate ramp
 /// `ramp` (u/s) on a constant 0.3 u, `len` samples at `fs` Hz, from `seed`. The same seed
 /// gives the same noise whatever the ramp.
-pub fn white_rrw_ramp(seed: u64, len: usize, fs: f64, n: f64, k: f64, ramp: f64) -> Vec<f64> {
+pub(crate) fn white_rrw_ramp(
+    seed: u64,
+    len: usize,
+    fs: f64,
+    n: f64,
+    k: f64,
+    ramp: f64,
+) -> Vec<f64> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (sw, sk) = (n * fs.sqrt(), k / fs.sqrt());
     let mut walk = 0.0;
