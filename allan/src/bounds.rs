@@ -1,16 +1,7 @@
 //! How well a record of a given length can pin the rate random walk K at all: the Cramér–Rao
-//! bound of any unbiased estimator, whatever it does with the samples.
-//!
-//! The model is white noise of density N plus rate random walk K, the record seen through its
-//! 1 s means z_t (the random walk matters only far below 0.5 Hz, so averaging loses nothing of
-//! it). The first differences of z_t are stationary with spectrum
-//! S(ω) = K²·(2/3 + cos ω/3) + N²·(2 − 2 cos ω) (per 1 s step), and each periodogram ordinate
-//! at ω_j = 2πj/M, j = 1 … M/2, carries Fisher information ∂S ∂Sᵀ / S² about (K², N²). The
-//! bound on K² is the (K², K²) element of the inverse of their sum, N being unknown too.
-//!
-//! A 3-hour record at the simulator's gyroscope levels (N = 0.03 °/s/√Hz, K = 3e-6 rad/s/√s)
-//! has only ≈ 10 such ordinates below the frequency where the walk outweighs the white noise,
-//! and the bound on sd(ln K) is 18.6 %: no estimator reaches a mean |error| of 12 % there.
+//! bound of any unbiased estimator, whatever it does with the samples, for white noise of
+//! density N plus rate random walk K. The derivation is in `docs/allan.md`; what it means at
+//! the simulator's levels is in `EVALUATION.md`.
 
 /// The Cramér–Rao bound on the standard deviation of ln K̂ (dimensionless; the relative
 /// standard error of K̂ for small errors) for a record of `duration_s` seconds of white noise

@@ -1,11 +1,8 @@
-//! Equivalent degrees of freedom of the overlapping Allan variance (Greenhall & Riley 2004,
-//! "Uncertainty of stability variances based on finite differences", the algorithm NIST
-//! SP1065 §5.3 refers to, as implemented by `allantools.edf_greenhall(alpha, d=2, m, N,
-//! overlapping=True)`), and chi-squared confidence intervals (SP1065 eq. 45).
-//!
-//! Noise types are given by the exponent α of the rate signal's power spectrum S_y(f) ∝ f^α:
-//! α = 2 white phase (quantisation), 1 flicker phase, 0 white rate (angle/velocity random walk),
-//! −1 flicker rate (bias instability), −2 random-walk rate (rate random walk).
+//! Equivalent degrees of freedom of the overlapping Allan variance (Greenhall & Riley 2004, as
+//! `allantools.edf_greenhall`), and chi-squared confidence intervals (NIST SP1065 eq. 45). Noise
+//! types are given by the exponent α of the rate's power spectrum S_y(f) ∝ f^α: α = 2 white
+//! phase, 1 flicker phase, 0 white rate, −1 flicker rate, −2 random-walk rate (see
+//! `docs/allan.md`).
 
 use super::AllanError;
 

@@ -1,27 +1,18 @@
-//! Allan deviation analysis of rate data (IEEE Std 952 noise terms).
+//! Allan deviation analysis of rate data (IEEE Std 952 noise terms), with no I/O.
 //!
-//! The overlapping Allan deviation of a static record of a rate signal y_k (gyroscope rad/s or
-//! accelerometer m/s², sampled at f_s), computed with the cumulative-sum method: the phase
-//! θ = [0, cumsum(y − ȳ)]/f_s (N + 1 points), and for τ = m/f_s
-//!
-//! σ²(τ) = Σ_{k=0}^{N−2m} (θ_{k+2m} − 2θ_{k+m} + θ_k)² / (2 τ² (N + 1 − 2m)),
-//!
-//! O(N) per τ. These are exactly the conventions of `allantools.oadev(y, rate=f_s,
-//! data_type="freq", taus=…)` (mean removed, a zero prepended to the phase, m = round(τ·f_s),
-//! results with fewer than two second differences dropped), checked to 1e-9 relative by
-//! `filter-service/scripts/allan_crosscheck.py`.
-//!
-//! On top of the curve: confidence intervals from Greenhall's equivalent degrees of freedom
-//! ([`edf`]), the IEEE Std 952 noise terms N, B and K ([`terms`]), unit conversions
-//! ([`units`]); how well a record's length can pin K at all ([`bounds`]); and the rate ramp
-//! R, reported and optionally removed first ([`trend`]). The outputs a user feeds elsewhere
-//! (the filter's parameters and a Kalibr IMU file) are the filter's: `mti_filter::allan::export`.
+//! The overlapping Allan deviation of a static record (gyroscope rad/s or accelerometer m/s²),
+//! computed by the cumulative-sum method with exactly the conventions of `allantools.oadev`; on
+//! top of the curve, confidence intervals from Greenhall's equivalent degrees of freedom
+//! ([`edf`]), the noise terms N, B and K ([`terms`]), unit conversions ([`units`]), how well a
+//! record's length can pin K at all ([`bounds`]), and the rate ramp R, reported and optionally
+//! removed first ([`trend`]). The method is described in `docs/allan.md`. What the terms feed
+//! (the filter's parameters and a Kalibr IMU file) is the filter's: `mti_filter::allan::export`.
 //!
 //! The principal types: [`AllanOptions`] and [`TauSpec`] in, [`AxisAllan`] (the curve, its
 //! confidence intervals and the [`NoiseTerms`]) out of [`analyse_axis`] / [`analyse_axes`];
 //! the bare curve [`AllanCurve`] from [`oadev`]; [`Phase`] for the cumulative sums; and
-//! [`AllanError`] for every bad input. Pure
-//! computation: no I/O crate and no iceoryx2 (`scripts/check-pure-crates.sh`).
+//! [`AllanError`] for every bad input. Pure computation: no I/O crate and no iceoryx2
+//! (`scripts/check-pure-crates.sh`).
 
 pub mod bounds;
 pub mod edf;

@@ -1,26 +1,11 @@
-//! IEEE Std 952 noise terms read from an Allan deviation curve.
+//! IEEE Std 952 noise terms read from an Allan deviation curve ([`NoiseTerms`]): N (white rate
+//! noise, u/√Hz, read at τ = 1 s), B (bias instability, u, with the τ where it was read) and K
+//! (rate random walk, u/√s, read at τ = 3 s).
 //!
-//! - N (white rate noise: angle random walk of a gyroscope, velocity random walk of an
-//!   accelerometer), u/√Hz: a line of slope −½ fitted where the curve's local slope is ≈ −½,
-//!   read at τ = 1 s (σ = N/√τ).
-//! - B (bias instability), u: the σ of the flat part divided by 0.664 (σ = 0.664·B for flicker
-//!   rate noise), and the τ where it was read.
-//! - K (rate random walk), u/√s: a line of slope +½ fitted where the local slope is ≈ +½, read
-//!   at τ = 3 s (σ = K·√(τ/3)).
-//!
-//! By default N and K are the −½ and +½ components of a whole-curve model of the Allan
-//! variance, σ²(τ) = c₋₂/τ² + N²/τ + c₀ + K²τ/3 + σ²_GM·GM(τ; T) ([`fit_variance_model_terms`],
-//! IEEE Std 952 Annex C with a Gauss–Markov bias): weighted non-negative least squares on the
-//! Allan variance, each point weighted by edf/(2σ⁴) (its chi-squared variance), iterated with
-//! the model's σ² and the edf of its terms there, and a model selection in which white noise
-//! and rate random walk are the base and c₋₂, c₀ and the Gauss–Markov term must each earn
-//! their place (a lower deviance by more than the points per decade per parameter, the
-//! neighbouring points' correlation accounted for). It uses every τ, so the white part under
-//! the rising branch is accounted for instead of cut away, and a Gauss–Markov bias's rising
-//! flank is not read as rate random walk. K is still the level of the +½ line read at
-//! τ = 3 s: K = √(3·c₁). The local fits (a fixed slope, each τ weighted by its equivalent
-//! degrees of freedom: the variance of ln σ̂ is about 1/(2·edf)) remain as the fallback and
-//! for `model_fit = false`.
+//! By default N and K come from a whole-curve model of the Allan variance with a Gauss–Markov
+//! bias ([`fit_variance_model_terms`], IEEE Std 952 Annex C); the local fits of a fixed slope
+//! remain as the fallback and for `model_fit = false`. The method is described in
+//! `docs/allan.md`.
 
 use super::AllanError;
 

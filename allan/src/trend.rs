@@ -1,18 +1,8 @@
-//! The rate ramp: IEEE Std 952's R (u/s), a rate that grows steadily over the record (a
-//! warm-up, a temperature drift), whose Allan deviation is σ(τ) = R·τ/√2 (slope +1). The
-//! noise model of [`super::terms`] has no such term, so a ramp in the data is read as rate
-//! random walk: a ramp of 20 times the chance slope (below) left K 176 % high in ten 3-hour
-//! records at the simulator's accelerometer levels (`filter-service/tests/allan_ramp.rs`).
-//!
-//! R here is the least-squares slope of the rate against time, and [`AllanOptions::detrend`]
-//! (`mti allan --detrend`) removes that straight line before the analysis. Any record has a
-//! slope: rate random walk alone leaves one of standard deviation [`chance_slope_sd`]
-//! (K·√(1.2/T); the slope of a Wiener process over [0, T] has variance 1.2·K²/T), so a ramp
-//! counts as one only well above that. Removing a line also removes the random walk's own
-//! straight-line part: on those ten records without a ramp it scaled K by 0.97 in the median
-//! (0.92–1.0 in eight), but halved it in one and lost it in another whose walk ran nearly
-//! straight. So it is an option for a record that drifts, not the default; with the ramp
-//! removed, a record gives exactly the terms it gives detrended without the ramp.
+//! The rate ramp: IEEE Std 952's R (u/s), the least-squares slope of the rate against time,
+//! against the slope rate random walk alone leaves by chance ([`chance_slope_sd`]).
+//! [`AllanOptions::detrend`] (`mti allan --detrend`) removes that straight line before the
+//! analysis; it is an option for a record that drifts, not the default. Why, and what a ramp
+//! does to K, are in `docs/allan.md` (figures in `EVALUATION.md`).
 //!
 //! [`AllanOptions::detrend`]: super::AllanOptions::detrend
 

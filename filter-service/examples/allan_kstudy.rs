@@ -16,10 +16,8 @@
 //! model fit; `DUMP=path` appends each record's curve, the analysis' K and the ML K as JSON
 //! lines.
 //!
-//! Results (3-hour records, seeds 2000.., 200 records): K mean |error| 15.12 % at the
-//! gyroscope's levels, 6.54 % at the accelerometer's (exact ML 14.29 % and 6.15 %; the
-//! Cramér–Rao bound on sd(ln K) 18.6 % and 8.6 %); with `SIM_GM=1` (seeds 8000.., 100
-//! records) 29.0 % and 24.7 %, 76 % and 214 % with `NO_GM=1`.
+//! The results (`-- 2000 200`, with `ML=1`, and `SIM_GM=1 … -- 8000 100`) are in
+//! `EVALUATION.md` (§ Allan deviation).
 
 use mti_filter::allan::{
     AllanOptions, analyse_axis,
