@@ -9,6 +9,12 @@
 //! bridge (on a far host) subscribes to those keys and publishes the samples unchanged into
 //! its own iceoryx2 instance ([`import`]). [`view`] serves the same topics to Foxglove over
 //! its WebSocket protocol (`mti view`, or an export bridge with `[view] enabled`).
+//!
+//! The principal types: [`config::BridgeConfig`] (the `[bridge]` section, with its
+//! [`config::Role`]) and [`app::Settings`], from which [`app::run`] runs either role to an
+//! [`app::Summary`] ([`export::ExportCounts`] or [`import::ImportCounts`]);
+//! [`session::open`] opens the zenoh session; [`wire::WireType`] is what crosses zenoh;
+//! [`view::ViewConfig`] configures the Foxglove server; errors are [`BridgeError`].
 
 pub mod app;
 pub mod bench;

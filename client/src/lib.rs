@@ -2,6 +2,13 @@
 //! memory: zero-copy reads, event-driven wake-ups (or busy polling), and accounting of every
 //! sample that was missed.
 //!
+//! The principal types: a [`Client`] of one device opens a [`Subscription`] to `raw` or
+//! `filtered` (any [`ImuSample`]), which yields [`Received`] samples and counts what it got and
+//! missed in [`SubscriptionStats`] (by [`SeqAccounting`]); [`SubscriptionThread`] receives on a
+//! thread of its own, [`wait_any`] waits on several [`Waitable`]s; the device information and
+//! the driver's and filter's stats are latest-value subscribers; every failure is a
+//! [`ClientError`].
+//!
 //! ```
 //! use mti_client::Client;
 //! use mti_schemas::config::TransportConfig;

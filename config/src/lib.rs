@@ -7,6 +7,24 @@
 //! [`Section`] for it: its name and its checks. [`ConfigFile::get`] parses and checks one
 //! section (the one loader every binary uses); unknown keys, wrong types and out-of-range
 //! values are errors.
+//!
+//! ```
+//! use mti_config::{ConfigFile, TransportConfig};
+//! use std::path::Path;
+//!
+//! # fn main() -> Result<(), mti_config::ConfigError> {
+//! let file = ConfigFile::parse("[transport]\nprefix = \"lab_\"\n", Path::new("mti.toml"))?;
+//! let transport: TransportConfig = file.get()?;
+//! assert_eq!(transport.prefix, "lab_");
+//! assert_eq!(transport.root_path, "/tmp/iceoryx2/"); // the default
+//!
+//! // An unknown key is an error naming the file and the key.
+//! let typo = ConfigFile::parse("[transport]\nprefx = \"lab_\"\n", Path::new("mti.toml"))?;
+//! let message = typo.get::<TransportConfig>().unwrap_err().to_string();
+//! assert!(message.contains("mti.toml") && message.contains("prefx"), "{message}");
+//! # Ok(())
+//! # }
+//! ```
 
 pub use mti_schemas::config::{ClientConfig, ConfigError, TransportConfig, check_range};
 use serde::de::DeserializeOwned;

@@ -4,6 +4,12 @@
 //!
 //! `log_time` is the wall clock at recording, `publish_time` the sample's `stamp_ns` mapped to
 //! the wall clock, `sequence` the low 32 bits of `seq`.
+//!
+//! The principal types: [`Recorder`] writes (`raw`, `filtered`, `truth` and the derived `imu`
+//! channel; [`Counts`] of what it wrote); [`read`], [`read_raw`] and [`read_salvage`] give a
+//! [`Recording`], [`stream_raw`] a [`RawStream`]; [`ImuTruth`] is the simulator's truth
+//! channel; [`ros2_imu`] and [`rosbag2`] hold the ROS 2 encodings; every failure is a
+//! [`RecordingError`] naming the file.
 
 use mti_schemas::names::mcap_topic;
 use mti_schemas::time::{monotonic_ns, wall_ns};

@@ -11,6 +11,15 @@
 //! The service has no safe overflow: whether a full subscriber queue drops the new sample
 //! (real time: the driver never stalls) or makes the publisher wait (replay at full speed:
 //! nothing lost) is the publisher's choice, per port.
+//!
+//! The principal items: [`iceoryx_config`] (the iceoryx2 config of a `[transport]` section)
+//! and [`create_node`]; [`open_topic`] gives a topic's [`TopicServices`], on which a
+//! [`TopicPublisher`] sends with a [`Delivery`]; [`LatestPublisher`] and [`LatestSubscriber`]
+//! are the latest-value services ([`DeviceInfoPublisher`], [`StatsPublisher`],
+//! [`FilterStatsPublisher`] and their subscribers); a topic's single publisher is named by
+//! [`PublisherOwner`]; every operation has its own error ([`InstanceError`], [`NodeError`],
+//! [`OpenError`], [`PortError`], [`SendError`], [`ReceiveError`], any of them a
+//! [`TransportError`]).
 
 use iceoryx2::config::Config;
 use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
