@@ -323,7 +323,7 @@ pub struct AllanOptions {
     pub terms: TermOptions,
     /// Remove the rate's straight-line fit (the rate ramp R, [`trend`]) before the analysis.
     /// Default false: it also removes the straight-line part of a rate random walk, which
-    /// lowers K (by 3 % in the median of ten 3-hour records, more in a few; see [`trend`]).
+    /// lowers K (see [`trend`]; by how much is in `EVALUATION.md`).
     pub detrend: bool,
 }
 

@@ -55,10 +55,9 @@ pub struct TermOptions {
     /// Read N and K from the whole-curve Allan variance model ([`fit_variance_model_terms`])
     /// instead of the local fixed-slope fits, which stay the fallback when the model lacks
     /// the term — except K where the model has a Gauss–Markov bias and no random walk (the
-    /// curve's rise is the bias's flank: K is `None`). Default true: over generated 3-hour
-    /// records of white noise plus rate random walk the error of K is 15.1 % (gyroscope
-    /// levels) and 6.5 % (accelerometer) against 22.4 % on ten records for the +½ fit, and
-    /// with the simulator's Gauss–Markov bias 29 % and 25 % (`filter-service/examples/allan_kstudy.rs`).
+    /// curve's rise is the bias's flank: K is `None`). Default true: on generated records it
+    /// recovers K better than the +½ fit, with or without a Gauss–Markov bias (figures in
+    /// `EVALUATION.md`, from `filter-service/examples/allan_kstudy.rs`).
     pub model_fit: bool,
 }
 
@@ -643,8 +642,8 @@ const GM_GRID_PER_DECADE: f64 = 4.0;
 /// that does not is dropped and the candidate refitted); the flat and Gauss–Markov terms must dominate at some τ up to
 /// `extra_max_tau_fraction` of the record, and the flat term not at the longest τ (a flat
 /// tail of a few degrees of freedom is the random walk's scatter, not a floor: read as a
-/// floor, it took K to 0 in 5 of 100 generated 3-hour records of white noise plus rate random
-/// walk). The candidate kept minimises the quasi-likelihood criterion D/φ + 2·p: D the
+/// floor, it took K to 0 in some generated records of white noise plus rate random walk).
+/// The candidate kept minimises the quasi-likelihood criterion D/φ + 2·p: D the
 /// deviance (Σ edf/2·(r − ln r − 1), the points taken as independent), φ = max(1, ρ/2) with ρ
 /// the points per decade (neighbouring overlapping Allan variances are strongly correlated:
 /// on white noise plus rate random walk, adding a spurious term lowers D by about ρ/2 times
@@ -652,14 +651,9 @@ const GM_GRID_PER_DECADE: f64 = 4.0;
 /// Gauss–Markov term); N and K are free. So an extra term must lower D by more than ρ per
 /// parameter: at 10 points per decade 10, 20 for a Gauss–Markov bias.
 ///
-/// On 3-hour records at 100 Hz (`filter-service/examples/allan_kstudy.rs`, 200 records): white noise plus
-/// rate random walk, mean |error| of K 15.1 % at the simulator's gyroscope levels and 6.5 % at
-/// the accelerometer's (the earlier greedy term pruning: 16.9 % and 6.3 %, a spurious c₀ took
-/// K down in 5 of 100 gyroscope records; the exact maximum likelihood on the raw samples,
-/// which about attains the Cramér–Rao bound: 14.3 % and 6.2 %); with the simulator's 60 s
-/// Gauss–Markov bias too (100 records), 29 % and 25 % (76 % and 214 % without the
-/// Gauss–Markov term, whose rising flank was read as rate random walk), the term's level
-/// within 9–11 % and T within a few per cent of 60 s.
+/// How well it recovers K, against the exact maximum likelihood and without the Gauss–Markov
+/// term, is measured by `filter-service/examples/allan_kstudy.rs` (results in
+/// `EVALUATION.md`, § Allan deviation).
 pub fn fit_variance_model_terms(
     taus: &[f64],
     adev: &[f64],

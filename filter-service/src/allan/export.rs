@@ -64,12 +64,9 @@ fn geometric_mean(vals: impl Iterator<Item = f64>) -> Option<f64> {
 /// Gauss–Markov bias: where the axes' variance models have a Gauss–Markov term (see
 /// [`mti_allan::terms::fit_variance_model_terms`]), the mean over those axes of its level
 /// (B = σ_GM·0.6184/0.664, which the filter's default `q_b` inverts to σ_GM) and the geometric
-/// mean of its correlation time T (over 200 generated 3-hour records grouped in threes, mean
-/// |ln(T/T_true)| 20.1 % for the gyroscope's levels and 13.1 % for the accelerometer's,
-/// against 22.2 % and 13.7 % for the arithmetic mean and 34.5 % and 23.8 % for one axis;
-/// `filter-service/examples/allan_kstudy.rs` with `SIM_GM=1 PRINT_T=1`); on generated 3-hour records with the simulator's 60 s bias these are closer to the
-/// truth than the curve's reading (B mean |error| 9–11 % against 11–16 %, T median 58–61 s
-/// against τ_B/1.89 53–265 s; `filter-service/examples/allan_kstudy.rs` with `SIM_GM=1`). Where no axis has
+/// mean of its correlation time T (closer to the truth than the arithmetic mean or one axis,
+/// and than the curve's reading; figures in `EVALUATION.md`, from
+/// `filter-service/examples/allan_kstudy.rs` with `SIM_GM=1 PRINT_T=1`). Where no axis has
 /// one, B and τ_B/1.89 as read from the curves.
 pub fn triad_params_from(axes: &[AxisAllan]) -> TriadFigures {
     let gm: Vec<(f64, f64)> = axes
