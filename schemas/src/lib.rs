@@ -1,6 +1,6 @@
 //! The contract between the mti-shm processes: the sample types that live in shared memory
 //! ([`RawImuSample`], [`FilteredImuSample`], [`device_info::DeviceInfo`],
-//! [`stats::DriverStats`]), their flags and
+//! [`stats::DriverStats`], [`stats::FilterStats`]), their flags and
 //! [`Algorithm`] codes, the service names, the host clocks of every stamp, and the shared
 //! sections of the configuration ([`config::TransportConfig`], [`config::ClientConfig`]).
 //!

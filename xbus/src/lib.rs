@@ -11,6 +11,26 @@
 //!
 //! Nothing here panics on input bytes: malformed input yields typed errors or is skipped and
 //! counted.
+//!
+//! ```
+//! use mti_xbus::{FrameDecoder, Message, mid};
+//!
+//! # fn main() -> Result<(), mti_xbus::MessageError> {
+//! let mut wire = vec![0x00, 0xFA]; // line noise before the frame
+//! Message::GoToConfig.encode(&mut wire)?;
+//! assert_eq!(&wire[2..], &[0xFA, 0xFF, 0x30, 0x00, 0xD1]);
+//!
+//! let mut decoder = FrameDecoder::new();
+//! decoder.push(&wire[..4]); // bytes arrive split anywhere
+//! assert!(decoder.next_frame().is_none());
+//! decoder.push(&wire[4..]);
+//! let frame = decoder.next_frame().expect("one whole frame");
+//! assert_eq!(frame.mid, mid::GO_TO_CONFIG);
+//! assert_eq!(Message::from_frame(&frame)?, Message::GoToConfig);
+//! assert_eq!(decoder.stats().bytes_skipped, 2);
+//! # Ok(())
+//! # }
+//! ```
 
 pub mod frame;
 #[cfg(feature = "json")]
