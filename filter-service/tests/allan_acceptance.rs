@@ -9,7 +9,7 @@
 //! span 160 and K comes within 12 %; at its gyroscope levels they span 36, the Cramér–Rao bound
 //! of any estimator is a mean |error| of ≈ 15 % ([`mti_filter::allan::bounds`]), and it takes
 //! 12 hours (143 crossovers) to reach 12 %. Both are asserted; the literal ten records, five at
-//! each level, are 13.8 % (the ignored test, with the maximum likelihood's 15.7 % beside it).
+//! each level, are the ignored test (its figures are in `EVALUATION.md`).
 
 use mti_filter::allan::{AllanOptions, AxisAllan, analyse_axis, bounds::k_sd_ln_bound};
 use rand::{Rng, SeedableRng};
@@ -136,8 +136,8 @@ fn white_noise_and_rate_random_walk_recover_n() {
     assert!(mean_n < 0.02, "mean |error| of N {mean_n}");
 }
 
-/// The whole-curve variance model (the default) against the local +½ fit it replaced: on these
-/// ten records 13.8 % against 22.4 % mean |error| of K.
+/// The whole-curve variance model (the default) against the local +½ fit it replaced, on
+/// these ten records (both figures in `EVALUATION.md`, § Allan deviation).
 #[test]
 fn variance_model_improves_k_over_the_slope_fit() {
     let (_, mean_k) = report(white_rrw_results());
@@ -145,15 +145,11 @@ fn variance_model_improves_k_over_the_slope_fit() {
 }
 
 /// K within 12 % on these ten records is more than they hold: their walks are unlucky at the
-/// gyroscope's levels. The exact maximum likelihood of K on the raw samples
-/// (`examples/allan_kstudy.rs` with `ML=1`, seeds 100..110) gets 15.7 % on them (gyroscope
-/// 24.6 %, accelerometer 6.8 %), the variance model 13.8 % (22.5 %, 5.0 %). In expectation
-/// (200 other records, `-- 2000 200`): the model 10.8 % (15.1 %, 6.5 %), the maximum
-/// likelihood 10.2 % (14.3 %, 6.2 %); the Cramér–Rao bound on sd(ln K) at the gyroscope's
-/// levels is 18.6 % (about 15 % mean |error|): a 3-hour record holds only about 10 Fourier
-/// frequencies below the crossover of white noise and random walk (K/(2πN) ≈ 0.9 mHz). The
-/// mean of ten records spreads by 2.7 points: over those 200 records, 70 % of the groups of
-/// ten pass 12 % with the model, 85 % with the maximum likelihood.
+/// gyroscope's levels, where a 3-hour record holds only about 10 Fourier frequencies below the
+/// crossover of white noise and random walk, and even the exact maximum likelihood of K on the
+/// raw samples (`examples/allan_kstudy.rs` with `ML=1`, seeds 100..110) misses the line. The
+/// figures (these ten records, 200 others, the Cramér–Rao bound, how often a group of ten
+/// passes) are in `EVALUATION.md`, § Allan deviation.
 #[test]
 #[ignore = "information-limited: 13.8 % on these seeds, the exact ML 15.7 %; 10.8 % (ML 10.2 %) over 200 records; issue 6"]
 fn white_noise_and_rate_random_walk_recover_k() {
