@@ -57,7 +57,7 @@ const MEDIAN_STEP_MIN: f64 = 1e-3;
 pub const RAW_Q_OVER_R: f64 = 1e3;
 
 /// Block length of the spectral floor, samples.
-pub const BLOCK: usize = 64;
+pub(crate) const BLOCK: usize = 64;
 /// First periodogram bin of the spectral floor's band (f_s/16: below it motion lives).
 const BAND_FIRST: usize = BLOCK / 16;
 /// Bins of the band, f_s/16 up to (not including) Nyquist.
@@ -94,7 +94,7 @@ impl std::fmt::Debug for SpectralConsts {
 
 impl SpectralConsts {
     /// The window and the plan.
-    pub fn new() -> Self {
+    pub(crate) fn new() -> Self {
         let n = BLOCK as f64;
         let hann: [f64; BLOCK] = std::array::from_fn(|i| {
             0.5 * (1.0 - (2.0 * std::f64::consts::PI * i as f64 / n).cos())
@@ -174,7 +174,7 @@ pub(crate) fn q_over_r(k: f64) -> f64 {
 impl BankConsts {
     /// The bank at `rate_hz`, scored over `window_s` (short) and `long_window_s`, admitting
     /// smoothers within `margin`·R̂ of the best short-window score.
-    pub fn new(rate_hz: f64, window_s: f64, long_window_s: f64, margin: f64) -> Self {
+    pub(crate) fn new(rate_hz: f64, window_s: f64, long_window_s: f64, margin: f64) -> Self {
         let k = BANK_TAU_S.map(|t| 1.0 / (1.0 + t * rate_hz));
         let weight = |win: f64| 1.0 / (rate_hz * win).max(1.0);
         Self {
@@ -203,7 +203,7 @@ pub(crate) struct BankScores {
 
 impl BankScores {
     /// Scores of an axis that did not run its bank this sample.
-    pub const NONE: Self = Self {
+    pub(crate) const NONE: Self = Self {
         long: [0.0; BANK],
         used: [0.0; BANK],
         margin: 0.0,
@@ -255,7 +255,7 @@ pub(crate) struct Learner {
 
 impl Learner {
     /// A learner that starts at measurement `z` with prior noise `r0`.
-    pub fn start(z: f64, r0: f64, bank: &BankConsts) -> Self {
+    pub(crate) fn start(z: f64, r0: f64, bank: &BankConsts) -> Self {
         let risk = bank.k.map(|k| r0 * (1.0 + k / (2.0 - k)));
         let sq = std::array::from_fn(|j| risk[j] - 2.0 * r0 * bank.k[j]);
         let mut l = Learner {
@@ -283,7 +283,7 @@ impl Learner {
 
     /// Forgets the measurement history (after a gap or a non-finite sample): the differences
     /// restart, the bank keeps its state.
-    pub fn break_history(&mut self) {
+    pub(crate) fn break_history(&mut self) {
         self.filled = 0;
         self.in_block = 0;
     }
@@ -302,7 +302,7 @@ impl Learner {
     /// Learns from measurement `z`; returns R̂ (clamped to [r_min, r_max]), or `None` while the
     /// history is too short to form the residuals. `b` is the forgetting factor.
     #[inline]
-    pub fn noise(
+    pub(crate) fn noise(
         &mut self,
         z: f64,
         b: f64,
@@ -394,7 +394,7 @@ impl Learner {
     /// scores move. The engine runs it on all six axes before their [`Learner::choose`], so
     /// that the six choices, each a chain of reductions, overlap in the processor.
     #[inline]
-    pub fn score(&mut self, z: f64, r: f64, c: &BankConsts) -> BankScores {
+    pub(crate) fn score(&mut self, z: f64, r: f64, c: &BankConsts) -> BankScores {
         let young = self.score_weight;
         self.score_weight = young / (1.0 + young);
         // every smoother starts as the same growing mean (gain 1/n, the first sample
@@ -442,7 +442,7 @@ impl Learner {
     /// of this sample) and returns the gain it applied to the sample (while it is young, a
     /// growing mean's 1/n rather than its K_j).
     #[inline]
-    pub fn choose(&mut self, s: &BankScores) -> f64 {
+    pub(crate) fn choose(&mut self, s: &BankScores) -> f64 {
         // selects, not branches: which smoother wins is data, and mispredicted branches
         // cost more than the arithmetic
         let mut best_short = self.risk[0];

@@ -8,9 +8,6 @@
 mod axis;
 mod engine;
 mod family;
-// Temporary: learn.rs is being edited on another branch; its crate-internal `pub` items become
-// `pub(crate)` there, and this allow goes with that merge.
-#[allow(unreachable_pub)]
 mod learn;
 mod none;
 mod params;
