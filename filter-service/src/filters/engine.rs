@@ -3,7 +3,7 @@
 //! (`docs/msharkf.md` §One step, §Robustness). The algorithms differ only in [`Mode`].
 
 use super::axis::{Axis, Predict};
-use super::learn::{BankConsts, BankScores, Learner, SpectralConsts, q_over_r};
+use super::learn::{BankConsts, Learner, SpectralConsts, q_over_r};
 use super::params::TriadResolved;
 use super::{BuildError, StepInput, StepOutput};
 use crate::config::{FilterConfig, InitialState, NoiseEstimator, QEstimator, Statistic};
@@ -299,7 +299,6 @@ impl Core {
             }
         }
         // Step 5, msharkf: R̂ from the differences of the measurement, Q̂_aa from the bank.
-        let mut scores = [BankScores::NONE; 6];
         let mut banked = [false; 6];
         for i in 0..6 {
             let t = i / 3;
@@ -324,7 +323,7 @@ impl Core {
             // already followed) does not score the smoothers: one spike would otherwise make
             // every smoother but the raw one look bad for a whole window
             if self.learn_q[t] && within_c1[i] {
-                scores[i] = l.score(z[i], ax.r, &self.bank[t]);
+                l.score(z[i], ax.r, &self.bank[t]);
                 banked[i] = true;
             }
         }
@@ -333,7 +332,7 @@ impl Core {
             if banked[i] {
                 let p = &params[i / 3];
                 let ax = &mut axes[i];
-                let gain = self.learn[i].choose(&scores[i]);
+                let gain = self.learn[i].choose(&self.bank[i / 3]);
                 let q = ax.r * q_over_r(gain);
                 // also maps a NaN to the bound
                 ax.q[0] = if q > p.q_a { q } else { p.q_a };

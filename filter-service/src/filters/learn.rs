@@ -187,30 +187,6 @@ impl BankConsts {
     }
 }
 
-/// One axis's bank after [`Learner::score`], for [`Learner::choose`].
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) struct BankScores {
-    /// Each smoother's long-window score, u².
-    long: [f64; BANK],
-    /// The gain every smoother applied to this sample: its K_j, or a growing mean's 1/n while
-    /// that is larger.
-    used: [f64; BANK],
-    /// How far above the best short-window score a smoother is still admitted, u².
-    margin: f64,
-    /// Whether the scores are too young to choose by (the longest smoother holds).
-    warm: bool,
-}
-
-impl BankScores {
-    /// Scores of an axis that did not run its bank this sample.
-    pub(crate) const NONE: Self = Self {
-        long: [0.0; BANK],
-        used: [0.0; BANK],
-        margin: 0.0,
-        warm: true,
-    };
-}
-
 /// The learning state of one axis.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Learner {
@@ -242,6 +218,16 @@ pub(crate) struct Learner {
     score_weight: f64,
     /// Index of the best-scoring smoother.
     pub best: usize,
+    /// This sample's long-window scores, u², from [`Learner::score`] for
+    /// [`Learner::choose`].
+    long: [f64; BANK],
+    /// This sample's growing-mean gain 1/n (a smoother applies the larger of it and K_j).
+    growing: f64,
+    /// How far above the best short-window score a smoother is still admitted this sample,
+    /// u².
+    admit_margin: f64,
+    /// Whether this sample's scores are too young to choose by (the longest smoother holds).
+    warm: bool,
     /// The current block of the spectral floor, and how many samples it holds.
     block: [f64; BLOCK],
     in_block: usize,
@@ -271,6 +257,10 @@ impl Learner {
             risk,
             score_weight: 1.0,
             best: 0,
+            long: [0.0; BANK],
+            growing: 1.0,
+            admit_margin: 0.0,
+            warm: true,
             block: [0.0; BLOCK],
             in_block: 0,
             psd: [r0; BAND],
@@ -394,7 +384,7 @@ impl Learner {
     /// scores move. The engine runs it on all six axes before their [`Learner::choose`], so
     /// that the six choices, each a chain of reductions, overlap in the processor.
     #[inline]
-    pub(crate) fn score(&mut self, z: f64, r: f64, c: &BankConsts) -> BankScores {
+    pub(crate) fn score(&mut self, z: f64, r: f64, c: &BankConsts) {
         let young = self.score_weight;
         self.score_weight = young / (1.0 + young);
         // every smoother starts as the same growing mean (gain 1/n, the first sample
@@ -410,13 +400,10 @@ impl Learner {
         let w_long = c.w_long;
         self.long_prior *= 1.0 - w_long;
         let prior = self.long_prior;
-        let mut long = [0.0; BANK];
-        let mut used = [0.0; BANK];
         let (two_r, prior_r, young_r) = (2.0 * r, prior * r, 2.0 * (1.0 - prior) * r);
         // plain arithmetic and selects only, so that the loop vectorises
         for j in 0..BANK {
             let k = if c.k[j] > growing { c.k[j] } else { growing };
-            used[j] = k;
             let u = z - self.y[j];
             self.y[j] += k * u;
             let e = (1.0 - k) * u;
@@ -426,23 +413,20 @@ impl Learner {
             // the score with today's R̂: an R̂ that was still settling does not linger in
             // the windows
             self.risk[j] = self.sq[j] + two_r * k;
-            long[j] = self.sq_long[j] + prior_r * c.white[j] + young_r * k;
+            self.long[j] = self.sq_long[j] + prior_r * c.white[j] + young_r * k;
         }
         // While the short window holds few samples its scores are noisy (a standard error of
         // about R̂/√n between the raw and a long smoother), so the margin starts wider.
-        BankScores {
-            long,
-            used,
-            margin: (c.margin + YOUNG_MARGIN * young.sqrt()) * r,
-            warm: young > WARM_WEIGHT,
-        }
+        self.admit_margin = (c.margin + YOUNG_MARGIN * young.sqrt()) * r;
+        self.growing = growing;
+        self.warm = young > WARM_WEIGHT;
     }
 
-    /// The bank's second stage: picks the smoother from `s` (this axis's [`Learner::score`]
-    /// of this sample) and returns the gain it applied to the sample (while it is young, a
-    /// growing mean's 1/n rather than its K_j).
+    /// The bank's second stage, after [`Learner::score`] of the same sample: picks the
+    /// smoother and returns the gain it applied to the sample (while it is young, a growing
+    /// mean's 1/n rather than its K_j).
     #[inline]
-    pub(crate) fn choose(&mut self, s: &BankScores) -> f64 {
+    pub(crate) fn choose(&mut self, c: &BankConsts) -> f64 {
         // selects, not branches: which smoother wins is data, and mispredicted branches
         // cost more than the arithmetic
         let mut best_short = self.risk[0];
@@ -451,10 +435,10 @@ impl Learner {
         }
         // among the smoothers the short window admits, the best long-window score; a tie
         // (young smoothers are still the same growing mean) goes to the longer one
-        let admit = best_short + s.margin;
+        let admit = best_short + self.admit_margin;
         let mut best = 0;
         let mut best_long = f64::INFINITY;
-        for (j, (&short, &long)) in self.risk.iter().zip(&s.long).enumerate() {
+        for (j, (&short, &long)) in self.risk.iter().zip(&self.long).enumerate() {
             let take = (short <= admit) & (long <= best_long);
             best = if take { j } else { best };
             best_long = if take { long } else { best_long };
@@ -462,9 +446,10 @@ impl Learner {
         // while R̂ is still settling from its prior, the scores compare against a wrong R̂
         // (the raw smoother's score is 2·R̂): hold the longest smoother, the filter's own
         // growing mean, and let α follow a motion
-        let best = if s.warm { BANK - 1 } else { best };
+        let best = if self.warm { BANK - 1 } else { best };
         self.best = best;
-        s.used[best]
+        let k = c.k.get(best).copied().unwrap_or(1.0);
+        if k > self.growing { k } else { self.growing }
     }
 }
 
