@@ -1,26 +1,11 @@
-//! IEEE Std 952 noise terms read from an Allan deviation curve.
+//! IEEE Std 952 noise terms read from an Allan deviation curve ([`NoiseTerms`]): N (white rate
+//! noise, u/√Hz, read at τ = 1 s), B (bias instability, u, with the τ where it was read) and K
+//! (rate random walk, u/√s, read at τ = 3 s).
 //!
-//! - N (white rate noise: angle random walk of a gyroscope, velocity random walk of an
-//!   accelerometer), u/√Hz: a line of slope −½ fitted where the curve's local slope is ≈ −½,
-//!   read at τ = 1 s (σ = N/√τ).
-//! - B (bias instability), u: the σ of the flat part divided by 0.664 (σ = 0.664·B for flicker
-//!   rate noise), and the τ where it was read.
-//! - K (rate random walk), u/√s: a line of slope +½ fitted where the local slope is ≈ +½, read
-//!   at τ = 3 s (σ = K·√(τ/3)).
-//!
-//! By default N and K are the −½ and +½ components of a whole-curve model of the Allan
-//! variance, σ²(τ) = c₋₂/τ² + N²/τ + c₀ + K²τ/3 + σ²_GM·GM(τ; T) ([`fit_variance_model_terms`],
-//! IEEE Std 952 Annex C with a Gauss–Markov bias): weighted non-negative least squares on the
-//! Allan variance, each point weighted by edf/(2σ⁴) (its chi-squared variance), iterated with
-//! the model's σ² and the edf of its terms there, and a model selection in which white noise
-//! and rate random walk are the base and c₋₂, c₀ and the Gauss–Markov term must each earn
-//! their place (a lower deviance by more than the points per decade per parameter, the
-//! neighbouring points' correlation accounted for). It uses every τ, so the white part under
-//! the rising branch is accounted for instead of cut away, and a Gauss–Markov bias's rising
-//! flank is not read as rate random walk. K is still the level of the +½ line read at
-//! τ = 3 s: K = √(3·c₁). The local fits (a fixed slope, each τ weighted by its equivalent
-//! degrees of freedom: the variance of ln σ̂ is about 1/(2·edf)) remain as the fallback and
-//! for `model_fit = false`.
+//! By default N and K come from a whole-curve model of the Allan variance with a Gauss–Markov
+//! bias ([`fit_variance_model_terms`], IEEE Std 952 Annex C); the local fits of a fixed slope
+//! remain as the fallback and for `model_fit = false`. The method is described in
+//! `docs/allan.md`.
 
 use super::AllanError;
 
@@ -70,10 +55,9 @@ pub struct TermOptions {
     /// Read N and K from the whole-curve Allan variance model ([`fit_variance_model_terms`])
     /// instead of the local fixed-slope fits, which stay the fallback when the model lacks
     /// the term — except K where the model has a Gauss–Markov bias and no random walk (the
-    /// curve's rise is the bias's flank: K is `None`). Default true: over generated 3-hour
-    /// records of white noise plus rate random walk the error of K is 15.1 % (gyroscope
-    /// levels) and 6.5 % (accelerometer) against 22.4 % on ten records for the +½ fit, and
-    /// with the simulator's Gauss–Markov bias 29 % and 25 % (`filter-service/examples/allan_kstudy.rs`).
+    /// curve's rise is the bias's flank: K is `None`). Default true: on generated records it
+    /// recovers K better than the +½ fit, with or without a Gauss–Markov bias (figures in
+    /// `EVALUATION.md`, from `filter-service/examples/allan_kstudy.rs`).
     pub model_fit: bool,
 }
 
@@ -658,8 +642,8 @@ const GM_GRID_PER_DECADE: f64 = 4.0;
 /// that does not is dropped and the candidate refitted); the flat and Gauss–Markov terms must dominate at some τ up to
 /// `extra_max_tau_fraction` of the record, and the flat term not at the longest τ (a flat
 /// tail of a few degrees of freedom is the random walk's scatter, not a floor: read as a
-/// floor, it took K to 0 in 5 of 100 generated 3-hour records of white noise plus rate random
-/// walk). The candidate kept minimises the quasi-likelihood criterion D/φ + 2·p: D the
+/// floor, it took K to 0 in some generated records of white noise plus rate random walk).
+/// The candidate kept minimises the quasi-likelihood criterion D/φ + 2·p: D the
 /// deviance (Σ edf/2·(r − ln r − 1), the points taken as independent), φ = max(1, ρ/2) with ρ
 /// the points per decade (neighbouring overlapping Allan variances are strongly correlated:
 /// on white noise plus rate random walk, adding a spurious term lowers D by about ρ/2 times
@@ -667,14 +651,9 @@ const GM_GRID_PER_DECADE: f64 = 4.0;
 /// Gauss–Markov term); N and K are free. So an extra term must lower D by more than ρ per
 /// parameter: at 10 points per decade 10, 20 for a Gauss–Markov bias.
 ///
-/// On 3-hour records at 100 Hz (`filter-service/examples/allan_kstudy.rs`, 200 records): white noise plus
-/// rate random walk, mean |error| of K 15.1 % at the simulator's gyroscope levels and 6.5 % at
-/// the accelerometer's (the earlier greedy term pruning: 16.9 % and 6.3 %, a spurious c₀ took
-/// K down in 5 of 100 gyroscope records; the exact maximum likelihood on the raw samples,
-/// which about attains the Cramér–Rao bound: 14.3 % and 6.2 %); with the simulator's 60 s
-/// Gauss–Markov bias too (100 records), 29 % and 25 % (76 % and 214 % without the
-/// Gauss–Markov term, whose rising flank was read as rate random walk), the term's level
-/// within 9–11 % and T within a few per cent of 60 s.
+/// How well it recovers K, against the exact maximum likelihood and without the Gauss–Markov
+/// term, is measured by `filter-service/examples/allan_kstudy.rs` (results in
+/// `EVALUATION.md`, § Allan deviation).
 pub fn fit_variance_model_terms(
     taus: &[f64],
     adev: &[f64],

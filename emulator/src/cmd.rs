@@ -53,6 +53,7 @@ pub struct Cli {
     /// Less log output.
     #[arg(short, long, action = clap::ArgAction::Count)]
     pub quiet: u8,
+    /// The emulator's options.
     #[command(flatten)]
     pub options: EmulatorOptions,
 }

@@ -25,6 +25,10 @@
 //!   steady-state gain is that smoother's. So the filter gives up smoothing as soon as a
 //!   motion makes it cost accuracy, and at rest it smooths as long as the data supports.
 
+use realfft::num_complex::Complex;
+use realfft::{RealFftPlanner, RealToComplex};
+use std::sync::Arc;
+
 /// Smoothing time constants of the bank, s (0: the raw measurement).
 pub const BANK_TAU_S: [f64; BANK] = [
     0.0, 0.005, 0.02, 0.08, 0.32, 1.28, 5.12, 20.48, 81.92, 327.68,
@@ -53,7 +57,7 @@ const MEDIAN_STEP_MIN: f64 = 1e-3;
 pub const RAW_Q_OVER_R: f64 = 1e3;
 
 /// Block length of the spectral floor, samples.
-pub const BLOCK: usize = 64;
+pub(crate) const BLOCK: usize = 64;
 /// First periodogram bin of the spectral floor's band (f_s/16: below it motion lives).
 const BAND_FIRST: usize = BLOCK / 16;
 /// Bins of the band, f_s/16 up to (not including) Nyquist.
@@ -69,70 +73,55 @@ const FLOOR_QUANTILE: usize = BAND / 4;
 /// quantile of per-bin means that each scatter by 1/√M around the noise level.
 const Z_QUARTER: f64 = 0.674;
 
-/// Constants of the spectral floor: the Hann window and the FFT's tables.
-#[derive(Debug, Clone, PartialEq)]
+/// Constants of the spectral floor: the Hann window and the planned real FFT of a block.
+#[derive(Clone)]
 pub(crate) struct SpectralConsts {
     hann: [f64; BLOCK],
     /// Σ w².
     hann_power: f64,
-    /// e^(−2πi k/BLOCK) for k < BLOCK/2, (re, im).
-    twiddle: [(f64, f64); BLOCK / 2],
-    bitrev: [u8; BLOCK],
+    /// The forward real FFT of [`BLOCK`] samples (`realfft`, planned once).
+    fft: Arc<dyn RealToComplex<f64>>,
+}
+
+impl std::fmt::Debug for SpectralConsts {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SpectralConsts")
+            .field("block", &BLOCK)
+            .field("hann_power", &self.hann_power)
+            .finish_non_exhaustive()
+    }
 }
 
 impl SpectralConsts {
-    /// The tables.
-    pub fn new() -> Self {
+    /// The window and the plan.
+    pub(crate) fn new() -> Self {
         let n = BLOCK as f64;
         let hann: [f64; BLOCK] = std::array::from_fn(|i| {
             0.5 * (1.0 - (2.0 * std::f64::consts::PI * i as f64 / n).cos())
         });
-        let twiddle = std::array::from_fn(|k| {
-            let a = -2.0 * std::f64::consts::PI * k as f64 / n;
-            (a.cos(), a.sin())
-        });
-        let bits = BLOCK.trailing_zeros();
-        let bitrev = std::array::from_fn(|i| ((i as u32).reverse_bits() >> (32 - bits)) as u8);
         Self {
             hann_power: hann.iter().map(|w| w * w).sum(),
             hann,
-            twiddle,
-            bitrev,
+            fft: RealFftPlanner::<f64>::new().plan_fft_forward(BLOCK),
         }
     }
 
     /// The periodogram of a block over the band, scaled so that white noise of variance R
-    /// reads R in every bin on average, u².
+    /// reads R in every bin on average, u²; `None` if the FFT refuses its buffers (it cannot
+    /// with these lengths).
     #[cold]
-    fn band(&self, block: &[f64; BLOCK]) -> [f64; BAND] {
+    fn band(&self, block: &[f64; BLOCK]) -> Option<[f64; BAND]> {
         let mean = block.iter().sum::<f64>() / BLOCK as f64;
-        let mut re = [0.0; BLOCK];
-        let mut im = [0.0; BLOCK];
-        for i in 0..BLOCK {
-            re[self.bitrev[i] as usize] = (block[i] - mean) * self.hann[i];
-        }
-        let mut len = 2;
-        while len <= BLOCK {
-            let half = len / 2;
-            let step = BLOCK / len;
-            for start in (0..BLOCK).step_by(len) {
-                for k in 0..half {
-                    let (wr, wi) = self.twiddle[k * step];
-                    let (a, b) = (start + k, start + k + half);
-                    let tr = wr * re[b] - wi * im[b];
-                    let ti = wr * im[b] + wi * re[b];
-                    re[b] = re[a] - tr;
-                    im[b] = im[a] - ti;
-                    re[a] += tr;
-                    im[a] += ti;
-                }
-            }
-            len *= 2;
-        }
-        std::array::from_fn(|j| {
-            let k = BAND_FIRST + j;
-            (re[k] * re[k] + im[k] * im[k]) / self.hann_power
-        })
+        let mut windowed: [f64; BLOCK] = std::array::from_fn(|i| (block[i] - mean) * self.hann[i]);
+        let mut spectrum = [Complex::new(0.0, 0.0); BLOCK / 2 + 1];
+        let mut scratch = [Complex::new(0.0, 0.0); BLOCK];
+        let scratch = scratch.get_mut(..self.fft.get_scratch_len())?;
+        self.fft
+            .process_with_scratch(&mut windowed, &mut spectrum, scratch)
+            .ok()?;
+        Some(std::array::from_fn(|j| {
+            spectrum[BAND_FIRST + j].norm_sqr() / self.hann_power
+        }))
     }
 }
 
@@ -158,20 +147,34 @@ pub(crate) struct BankConsts {
     pub white: [f64; BANK],
 }
 
+/// `x` limited to [`lo`, `hi`] by two selects, which compile to plain `maxsd`/`minsd` where
+/// `f64::max`/`min` need a NaN fix-up: a NaN maps to `lo`, as with `x.max(lo).min(hi)`.
+#[inline(always)]
+pub(crate) fn clamp_sel(x: f64, lo: f64, hi: f64) -> f64 {
+    let x = if x > lo { x } else { lo };
+    if x < hi { x } else { hi }
+}
+
+/// The smaller of `a` and `b` by a select (`b` if `a` is NaN).
+#[inline(always)]
+fn min_sel(a: f64, b: f64) -> f64 {
+    if a < b { a } else { b }
+}
+
 /// Q/R whose steady-state local-level gain is `k`: K²/(1 − K), at most [`RAW_Q_OVER_R`].
 #[inline]
 pub(crate) fn q_over_r(k: f64) -> f64 {
-    if k >= 1.0 {
-        RAW_Q_OVER_R
-    } else {
-        (k * k / (1.0 - k)).min(RAW_Q_OVER_R)
-    }
+    // both sides computed, so that the choice is a select (k = 1, the raw smoother, and a
+    // long one alternate as data)
+    let below = 1.0 - k;
+    let q = min_sel(k * k / below, RAW_Q_OVER_R);
+    if below > 0.0 { q } else { RAW_Q_OVER_R }
 }
 
 impl BankConsts {
     /// The bank at `rate_hz`, scored over `window_s` (short) and `long_window_s`, admitting
     /// smoothers within `margin`·R̂ of the best short-window score.
-    pub fn new(rate_hz: f64, window_s: f64, long_window_s: f64, margin: f64) -> Self {
+    pub(crate) fn new(rate_hz: f64, window_s: f64, long_window_s: f64, margin: f64) -> Self {
         let k = BANK_TAU_S.map(|t| 1.0 / (1.0 + t * rate_hz));
         let weight = |win: f64| 1.0 / (rate_hz * win).max(1.0);
         Self {
@@ -215,6 +218,16 @@ pub(crate) struct Learner {
     score_weight: f64,
     /// Index of the best-scoring smoother.
     pub best: usize,
+    /// This sample's long-window scores, u², from [`Learner::score`] for
+    /// [`Learner::choose`].
+    long: [f64; BANK],
+    /// This sample's growing-mean gain 1/n (a smoother applies the larger of it and K_j).
+    growing: f64,
+    /// How far above the best short-window score a smoother is still admitted this sample,
+    /// u².
+    admit_margin: f64,
+    /// Whether this sample's scores are too young to choose by (the longest smoother holds).
+    warm: bool,
     /// The current block of the spectral floor, and how many samples it holds.
     block: [f64; BLOCK],
     in_block: usize,
@@ -228,7 +241,7 @@ pub(crate) struct Learner {
 
 impl Learner {
     /// A learner that starts at measurement `z` with prior noise `r0`.
-    pub fn start(z: f64, r0: f64, bank: &BankConsts) -> Self {
+    pub(crate) fn start(z: f64, r0: f64, bank: &BankConsts) -> Self {
         let risk = bank.k.map(|k| r0 * (1.0 + k / (2.0 - k)));
         let sq = std::array::from_fn(|j| risk[j] - 2.0 * r0 * bank.k[j]);
         let mut l = Learner {
@@ -244,6 +257,10 @@ impl Learner {
             risk,
             score_weight: 1.0,
             best: 0,
+            long: [0.0; BANK],
+            growing: 1.0,
+            admit_margin: 0.0,
+            warm: true,
             block: [0.0; BLOCK],
             in_block: 0,
             psd: [r0; BAND],
@@ -256,7 +273,7 @@ impl Learner {
 
     /// Forgets the measurement history (after a gap or a non-finite sample): the differences
     /// restart, the bank keeps its state.
-    pub fn break_history(&mut self) {
+    pub(crate) fn break_history(&mut self) {
         self.filled = 0;
         self.in_block = 0;
     }
@@ -275,7 +292,7 @@ impl Learner {
     /// Learns from measurement `z`; returns R̂ (clamped to [r_min, r_max]), or `None` while the
     /// history is too short to form the residuals. `b` is the forgetting factor.
     #[inline]
-    pub fn noise(
+    pub(crate) fn noise(
         &mut self,
         z: f64,
         b: f64,
@@ -292,14 +309,15 @@ impl Learner {
             self.blocks = self.blocks.saturating_add(1);
             let young = self.blocks <= YOUNG_BLOCKS;
             let weight = BLOCK_WEIGHT.max(1.0 / f64::from(self.blocks));
-            for (m, p) in self.psd.iter_mut().zip(spectral.band(&self.block)) {
+            let band = spectral.band(&self.block).unwrap_or(self.psd);
+            for (m, p) in self.psd.iter_mut().zip(band) {
                 let p = if young { p } else { p.min(3.0 * *m) };
                 let next = *m + weight * (p - *m);
                 // max/min also map a NaN to the bound
                 *m = next.max(r_min).min(r_max);
             }
             let mut sorted = self.psd;
-            sorted.sort_unstable_by(f64::total_cmp);
+            sorted.select_nth_unstable_by(FLOOR_QUANTILE, f64::total_cmp);
             // each bin's mean holds about M blocks' worth (a plain mean of `blocks`, then
             // an exponential one of (2 − w)/w), so white noise scatters it by 1/√M and its
             // quartile sits 0.674/√M low
@@ -328,8 +346,8 @@ impl Learner {
             let w = 1.0 / (f64::from(self.diff_n) + NOISE_PRIOR);
             for (mean, d) in self.power.iter_mut().zip(d) {
                 let m = *mean + w * (d * d - *mean);
-                // max/min also map a NaN to the bound
-                *mean = m.max(r_min).min(r_max);
+                // also maps a NaN to the bound
+                *mean = clamp_sel(m, r_min, r_max);
             }
             let mean = 0.5 * (self.power[0] + self.power[1]);
             return Some(self.combine(mean));
@@ -338,16 +356,15 @@ impl Learner {
         // a tenth of the samples hit by heel strikes or impacts move it by a tenth of a
         // quantile, where they would double a mean
         // larger steps while young, to reach the level fast from a wrong prior
-        let step = (1.0 - b)
-            .max(MEDIAN_STEP_MIN)
-            .max((4.0 * self.score_weight).min(0.1));
+        let step = clamp_sel(1.0 - b, MEDIAN_STEP_MIN, f64::INFINITY);
+        let step = clamp_sel(min_sel(4.0 * self.score_weight, 0.1), step, f64::INFINITY);
         for (power, d) in self.power.iter_mut().zip(d) {
             let above = d * d * CHI2_1_MEDIAN_INV > *power;
             let p = *power * if above { 1.0 + step } else { 1.0 - step };
-            // max/min also map a NaN to the bound
-            *power = p.max(r_min).min(r_max);
+            // also maps a NaN to the bound
+            *power = clamp_sel(p, r_min, r_max);
         }
-        Some(self.combine(self.power[0].min(self.power[1])))
+        Some(self.combine(min_sel(self.power[0], self.power[1])))
     }
 
     /// R̂ from the differences' estimate `diff` and the spectral floor: before the first
@@ -357,16 +374,17 @@ impl Learner {
     #[inline]
     fn combine(&self, diff: f64) -> f64 {
         match self.blocks {
-            0 => diff.min(self.prior),
+            0 => min_sel(diff, self.prior),
             b if b <= YOUNG_BLOCKS => self.floor,
-            _ => diff.min(self.floor),
+            _ => min_sel(diff, self.floor),
         }
     }
 
-    /// Runs the bank on measurement `z` with noise `r`; returns the gain the chosen smoother
-    /// applied to `z` (while it is young, a growing mean's 1/n rather than its K_j).
+    /// The bank's first stage on measurement `z` with noise `r`: every smoother steps and its
+    /// scores move. The engine runs it on all six axes before their [`Learner::choose`], so
+    /// that the six choices, each a chain of reductions, overlap in the processor.
     #[inline]
-    pub fn bank(&mut self, z: f64, r: f64, c: &BankConsts) -> f64 {
+    pub(crate) fn score(&mut self, z: f64, r: f64, c: &BankConsts) {
         let young = self.score_weight;
         self.score_weight = young / (1.0 + young);
         // every smoother starts as the same growing mean (gain 1/n, the first sample
@@ -374,17 +392,18 @@ impl Learner {
         let growing = self.score_weight;
         // while young, the short window weighs its last n/2 samples or so, not all n: a step at
         // the start would otherwise count against the long smoothers for the whole window
-        let w_short = c.w_short.max((YOUNG_RECENCY * young).min(1.0));
+        let w_short = clamp_sel(
+            min_sel(YOUNG_RECENCY * young, 1.0),
+            c.w_short,
+            f64::INFINITY,
+        );
         let w_long = c.w_long;
         self.long_prior *= 1.0 - w_long;
         let prior = self.long_prior;
-        let mut long = [0.0; BANK];
-        let mut used = [0.0; BANK];
         let (two_r, prior_r, young_r) = (2.0 * r, prior * r, 2.0 * (1.0 - prior) * r);
         // plain arithmetic and selects only, so that the loop vectorises
         for j in 0..BANK {
             let k = if c.k[j] > growing { c.k[j] } else { growing };
-            used[j] = k;
             let u = z - self.y[j];
             self.y[j] += k * u;
             let e = (1.0 - k) * u;
@@ -394,8 +413,20 @@ impl Learner {
             // the score with today's R̂: an R̂ that was still settling does not linger in
             // the windows
             self.risk[j] = self.sq[j] + two_r * k;
-            long[j] = self.sq_long[j] + prior_r * c.white[j] + young_r * k;
+            self.long[j] = self.sq_long[j] + prior_r * c.white[j] + young_r * k;
         }
+        // While the short window holds few samples its scores are noisy (a standard error of
+        // about R̂/√n between the raw and a long smoother), so the margin starts wider.
+        self.admit_margin = (c.margin + YOUNG_MARGIN * young.sqrt()) * r;
+        self.growing = growing;
+        self.warm = young > WARM_WEIGHT;
+    }
+
+    /// The bank's second stage, after [`Learner::score`] of the same sample: picks the
+    /// smoother and returns the gain it applied to the sample (while it is young, a growing
+    /// mean's 1/n rather than its K_j).
+    #[inline]
+    pub(crate) fn choose(&mut self, c: &BankConsts) -> f64 {
         // selects, not branches: which smoother wins is data, and mispredicted branches
         // cost more than the arithmetic
         let mut best_short = self.risk[0];
@@ -403,13 +434,11 @@ impl Learner {
             best_short = if risk < best_short { risk } else { best_short };
         }
         // among the smoothers the short window admits, the best long-window score; a tie
-        // (young smoothers are still the same growing mean) goes to the longer one. While
-        // the short window holds few samples its scores are noisy (a standard error of about
-        // R̂/√n between the raw and a long smoother), so the margin starts wider.
-        let admit = best_short + (c.margin + YOUNG_MARGIN * young.sqrt()) * r;
+        // (young smoothers are still the same growing mean) goes to the longer one
+        let admit = best_short + self.admit_margin;
         let mut best = 0;
         let mut best_long = f64::INFINITY;
-        for (j, (&short, &long)) in self.risk.iter().zip(&long).enumerate() {
+        for (j, (&short, &long)) in self.risk.iter().zip(&self.long).enumerate() {
             let take = (short <= admit) & (long <= best_long);
             best = if take { j } else { best };
             best_long = if take { long } else { best_long };
@@ -417,11 +446,10 @@ impl Learner {
         // while R̂ is still settling from its prior, the scores compare against a wrong R̂
         // (the raw smoother's score is 2·R̂): hold the longest smoother, the filter's own
         // growing mean, and let α follow a motion
-        if young > WARM_WEIGHT {
-            best = BANK - 1;
-        }
+        let best = if self.warm { BANK - 1 } else { best };
         self.best = best;
-        used[best]
+        let k = c.k.get(best).copied().unwrap_or(1.0);
+        if k > self.growing { k } else { self.growing }
     }
 }
 
