@@ -2,7 +2,7 @@
 # The Debian package (issue 17, line 7): builds it with cargo-deb from the binaries the test
 # command built (no rebuild), then checks with dpkg-deb, not with our own reading of the
 # metadata, that it carries the four binaries, the udev rule, the systemd units, the
-# configuration as a conffile, and the postinst. Usage: scripts/check-deb.sh; exits 1 on a miss.
+# configuration as a conffile, and the postinst, and not the developer tool mti-dev (bench, soak). Usage: scripts/check-deb.sh; exits 1 on a miss.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if ! command -v cargo-deb >/dev/null 2>&1; then
@@ -26,6 +26,10 @@ done
 for b in mti mti-driver mti-filter mti-bridge; do
     grep -qE "^-rwxr-xr-x .* \./usr/bin/$b\$" <<<"$contents" || { echo "/usr/bin/$b is not 755"; fail=1; }
 done
+if grep -qE " \./usr/bin/mti-dev\$" <<<"$contents"; then
+    echo "the package ships the developer tool /usr/bin/mti-dev"
+    fail=1
+fi
 ctrl=$(mktemp -d)
 dpkg-deb -e "$out" "$ctrl"
 grep -qx "/etc/mti-shm/mti.toml" "$ctrl/conffiles" || { echo "mti.toml is not a conffile"; fail=1; }

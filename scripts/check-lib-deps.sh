@@ -4,11 +4,13 @@
 # [dependencies]; binaries-only packages (mti-cli) and dev-dependencies (examples, tests,
 # benches) may use it. Read from `cargo metadata`, not from our own parsing of Cargo.toml.
 # Exempt, each with its reason:
-#   mti-tests   the integration tests' harness: a library only the tests link (publish = false)
+#   mti-tests     the integration tests' harness: a library only the tests link (publish = false)
+#   mti-devtools  the developer tooling (bench, soak): a library only its binary mti-dev and its
+#                 tests link (publish = false, not packaged); nothing else may depend on it
 # Usage: scripts/check-lib-deps.sh; exits 1 naming each library that depends on anyhow.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-exempt="mti-tests"
+exempt="mti-tests mti-devtools"
 cargo metadata --locked --no-deps --format-version 1 | EXEMPT="$exempt" python3 -c '
 import json, os, sys
 meta = json.load(sys.stdin)

@@ -16,8 +16,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 files=$(git ls-files -- 'tests/tests/*.rs' 'tests/src/*.rs' 'tests/src/**/*.rs' 'driver/tests/*.rs' \
-    'cli/tests/*.rs' 'filter-service/tests/*.rs' 'client/tests/*.rs' 'cli/src/soak/*.rs' \
-    'cli/src/bench/*.rs' 'tests/python/*.py' 'scripts/*.sh' |
+    'cli/tests/*.rs' 'filter-service/tests/*.rs' 'client/tests/*.rs' 'devtools/tests/*.rs' \
+    'devtools/src/soak/*.rs' 'devtools/src/bench/*.rs' 'tests/python/*.py' 'scripts/*.sh' |
     grep -v '^scripts/check-no-text-parsing.sh$' || true)
 patterns=(
     '"[A-Za-z0-9_=,. -]*\bmti_(driver|filter|client|transport|cli|recording|logging|bridge)(::[a-z_]+)*(:|"| )'

@@ -1,4 +1,4 @@
-//! The bare zenoh baseline of `mti bench`'s bridge figures: a publisher and a subscriber
+//! The bare zenoh baseline of `mti-dev bench`'s bridge figures: a publisher and a subscriber
 //! process on loopback carrying the same payload the bridge carries (a `raw` sample as JSON,
 //! its `publish_ns` stamped right before the put), with the same publication settings, and
 //! nothing else: no iceoryx2 hop, no bridge process.

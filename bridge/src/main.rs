@@ -41,7 +41,7 @@ struct Cli {
 
 #[derive(Debug, clap::Subcommand)]
 enum Command {
-    /// The bare zenoh baseline of `mti bench` (publisher or subscriber, same payload).
+    /// The bare zenoh baseline of `mti-dev bench` (publisher or subscriber, same payload).
     #[command(hide = true)]
     BenchZenoh {
         /// `pub` or `sub`.

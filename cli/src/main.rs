@@ -1,11 +1,10 @@
-//! `mti`: the operator's tool for mti-shm.
+//! `mti`: the operator's tool for mti-shm (the developer tooling, bench and soak, is `mti-dev`
+//! in `mti-devtools`).
 
 mod allan;
-mod bench;
 mod cmd;
 mod common;
 mod eval;
-mod soak;
 
 use clap::{Parser, Subcommand};
 use common::Common;
@@ -39,13 +38,6 @@ enum Command {
     Allan(cmd::allan::AllanArgs),
     /// Serve the live topics to Foxglove (its WebSocket protocol) until Ctrl-C.
     View(cmd::view::ViewArgs),
-    /// Measure latency, throughput, CPU and per-stage costs, each beside a baseline.
-    Bench(bench::BenchArgs),
-    /// Run the serial pipeline for a long time with faults; report loss, restarts, latency, memory.
-    Soak(soak::SoakArgs),
-    /// One process of a `mti bench` baseline pipeline (internal).
-    #[command(hide = true)]
-    BenchRole(bench::roles::RoleArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -63,9 +55,6 @@ fn main() -> std::process::ExitCode {
         Command::Allan(a) => cmd::allan::run(&cli.common, a),
         Command::Doctor(a) => cmd::doctor::run(&cli.common, a),
         Command::View(a) => cmd::view::run(&cli.common, a),
-        Command::Bench(a) => bench::run(&cli.common, a),
-        Command::Soak(a) => soak::run(&cli.common, a),
-        Command::BenchRole(a) => bench::roles::run(&cli.common, a),
     };
     mti_logging::exit_code("mti", result)
 }

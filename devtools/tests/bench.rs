@@ -1,4 +1,4 @@
-//! `mti bench --quick --json` runs end to end (real mti-driver and mti-filter beside `mti`,
+//! `mti-dev bench --quick --json` runs end to end (real mti-driver and mti-filter beside `mti-dev`,
 //! the baseline processes, isolated iceoryx2 instances) and reports every figure, finite and
 //! positive, with nothing lost in the replay, and leaves no iceoryx2 files behind.
 
@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::Command;
 
-/// Every figure `mti bench` reports (names are stable: BENCHMARKS.md lists them).
+/// Every figure `mti-dev bench` reports (names are stable: BENCHMARKS.md lists them).
 fn expected_names() -> Vec<String> {
     let mut v: Vec<String> = ["none", "kf", "shakf", "arkf", "msharkf"]
         .iter()
@@ -87,7 +87,7 @@ fn bench_prefix_files(pid: u32) -> Vec<String> {
 
 #[test]
 fn bench_quick_reports_every_figure() {
-    let mti = Path::new(env!("CARGO_BIN_EXE_mti"));
+    let mti = Path::new(env!("CARGO_BIN_EXE_mti-dev"));
     let dir = mti.parent().expect("target dir");
     for sibling in ["mti-driver", "mti-filter"] {
         assert!(
@@ -105,7 +105,7 @@ fn bench_quick_reports_every_figure() {
     let pid = child.id();
     let out = child.wait_with_output().expect("mti runs");
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "mti bench failed: {stderr}");
+    assert!(out.status.success(), "mti-dev bench failed: {stderr}");
     let stdout = String::from_utf8_lossy(&out.stdout);
     let mut figures = BTreeMap::new();
     for line in stdout.lines() {

@@ -1,6 +1,6 @@
-//! `mti soak --duration 20 --rate 2000 --json` end to end: the MTi-10 emulator with its
+//! `mti-dev soak --duration 20 --rate 2000 --json` end to end: the MTi-10 emulator with its
 //! default faults (corruption, drops, deleted bytes, false preambles, garbage, 16 ms
-//! bursts, an unplug at 8 s), `mti-driver --source serial` and `mti-filter` (beside `mti`,
+//! bursts, an unplug at 8 s), `mti-driver --source serial` and `mti-filter` (beside `mti-dev`,
 //! build them with `cargo build --workspace --bins`), the fast and the slow consumer. Checks
 //! the summary's values, not just its shape: no unexplained loss, the fast consumer missed
 //! nothing that was published, the slow one was told exactly what it lost, the driver's own counters agree with
@@ -31,7 +31,7 @@ fn f(v: &Value, path: &str) -> f64 {
 
 #[test]
 fn a_short_soak_explains_every_lost_frame_and_counts_exactly() {
-    let mti = Path::new(env!("CARGO_BIN_EXE_mti"));
+    let mti = Path::new(env!("CARGO_BIN_EXE_mti-dev"));
     let child = Command::new(mti)
         .args([
             "soak",
@@ -52,9 +52,9 @@ fn a_short_soak_explains_every_lost_frame_and_counts_exactly() {
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
-        .expect("starting mti soak");
+        .expect("starting mti-dev soak");
     let pid = child.id();
-    let out = child.wait_with_output().expect("waiting for mti soak");
+    let out = child.wait_with_output().expect("waiting for mti-dev soak");
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);
     let lines: Vec<Value> = stdout
@@ -66,7 +66,7 @@ fn a_short_soak_explains_every_lost_frame_and_counts_exactly() {
         .filter(|v| v["kind"] == "summary")
         .unwrap_or_else(|| panic!("no summary:\n{stdout}\n{stderr}"));
     eprintln!("{}", serde_json::to_string_pretty(s).unwrap_or_default());
-    assert!(out.status.success(), "mti soak failed:\n{stderr}");
+    assert!(out.status.success(), "mti-dev soak failed:\n{stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");
 
     // the intervals: one every 5 s, published growing

@@ -1,7 +1,13 @@
 //! The process side shared by every binary (never linked by a library a client uses): [`init`]
 //! sets up `tracing` to stderr, filtered by `RUST_LOG` or by the `-v`/`-q` count, with
 //! iceoryx2's own log routed into the same subscriber; [`parse_cli`], [`usage_error`] and
-//! [`exit_code`] turn command lines and results into one-line errors and exit statuses.
+//! [`exit_code`] turn command lines and results into one-line errors and exit statuses;
+//! [`options`]: the options every `mti` and `mti-dev` command takes ([`Common`]) and the
+//! Ctrl-C [`stop_flag`].
+
+pub mod options;
+
+pub use options::{Common, StopHandlerError, stop_flag};
 
 use tracing_subscriber::EnvFilter;
 

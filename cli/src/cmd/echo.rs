@@ -82,7 +82,7 @@ fn echo<T: ImuSample + Serialize>(
     args: &EchoArgs,
     line: impl Fn(&T) -> String,
 ) -> Result<()> {
-    let client = common.client()?;
+    let client = crate::common::client(common)?;
     let mut sub = client.subscribe::<T>()?;
     let stop = stop_flag()?;
     let mut out = std::io::stdout().lock();

@@ -63,7 +63,7 @@ pub fn run(common: &Common, args: HzArgs) -> Result<()> {
 }
 
 fn hz<T: ImuSample>(common: &Common, args: &HzArgs) -> Result<()> {
-    let client = common.client()?;
+    let client = crate::common::client(common)?;
     let mut sub = client.subscribe::<T>()?;
     let stop = stop_flag()?;
     let start = Instant::now();

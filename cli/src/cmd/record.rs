@@ -42,7 +42,7 @@ pub fn run(common: &Common, args: RecordArgs) -> Result<()> {
     if args.ros2 {
         return record_ros2(common, &args, &driver);
     }
-    let client = common.client()?;
+    let client = crate::common::client(common)?;
     let want_raw = args.topics.contains(&Topic::Raw);
     let want_filtered = args.topics.contains(&Topic::Filtered);
     let device_info = client.subscribe_device_info()?;
@@ -124,7 +124,7 @@ pub fn run(common: &Common, args: RecordArgs) -> Result<()> {
 fn record_ros2(common: &Common, args: &RecordArgs, driver: &DriverConfig) -> Result<()> {
     use mti_recording::rosbag2::{Ros2Recorder, Ros2Topics};
     use mti_schemas::names::Topic;
-    let client = common.client()?;
+    let client = crate::common::client(common)?;
     let mut raw = client.subscribe_raw()?;
     let mut filtered = client.subscribe_filtered()?;
     raw.set_reject_invalid(false);

@@ -253,7 +253,7 @@ fn supervise(
 ) -> Result<()> {
     // The status subscriptions exist before the children start, so no child ever meets a
     // half-created node of ours (iceoryx2 would report it as dead and try to clean it).
-    let client = common.client()?;
+    let client = crate::common::client(common)?;
     let mut raw = client.subscribe_raw()?;
     let mut filtered = client.subscribe_filtered()?;
     for c in children.iter_mut() {

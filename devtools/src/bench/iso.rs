@@ -194,14 +194,14 @@ impl Proc {
     }
 }
 
-/// A binary beside the running `mti`.
+/// A binary beside the running `mti-dev`.
 pub fn sibling(name: &str) -> Result<PathBuf> {
-    let exe = std::env::current_exe().context("locating the mti executable")?;
+    let exe = std::env::current_exe().context("locating the mti-dev executable")?;
     let dir = exe.parent().unwrap_or(Path::new("."));
     let path = dir.join(name);
     if !path.exists() {
         bail!(
-            "{name} not found beside {} (build: cargo build --release -p mti-cli -p mti-driver -p mti-filter)",
+            "{name} not found beside {} (build: cargo build --release -p mti-devtools -p mti-driver -p mti-filter -p mti-bridge)",
             exe.display()
         );
     }

@@ -1,13 +1,13 @@
-//! `mti bench`: the performance figures of DESIGN.md, each beside a baseline measured in the
+//! `mti-dev bench`: the performance figures of DESIGN.md, each beside a baseline measured in the
 //! same run.
 //!
 //! - Latency, driver publish → client receive of the filtered sample, event-driven and
 //!   busy-poll: the real `mti-driver` (simulator at a steady rate) and `mti-filter` (found
-//!   beside `mti`) on an isolated iceoryx2 instance, received here with `mti-client`; against
+//!   beside `mti-dev`) on an isolated iceoryx2 instance, received here with `mti-client`; against
 //!   bare iceoryx2 doing the same two hops (publisher → relay → this process, the same payload
 //!   types, service settings and wake-up: event + WaitSet in the relay, the event in the
 //!   receiver — or spinning in both) and the same shape over Unix datagram sockets. The
-//!   baseline processes are `mti bench-role` (hidden). In busy-poll mode both pipelines spin
+//!   baseline processes are `mti-dev bench-role` (hidden). In busy-poll mode both pipelines spin
 //!   in two processes (relay/filter and receiver); the publisher/driver sleeps until each
 //!   sample's instant in both.
 //! - Per hop: publish → relay's publish (for mti: driver → filter, filtering included), and
@@ -31,15 +31,15 @@ pub(crate) mod iso;
 mod pipeline;
 pub mod roles;
 
-use crate::common::Common;
 use anyhow::{Result, ensure};
 use clap::{Args, ValueEnum};
+use mti_logging::Common;
 use pipeline::{Kind, Latency, Wake, pct};
 use serde::Serialize;
 use std::io::Write;
 use std::time::Duration;
 
-/// `mti bench` options.
+/// `mti-dev bench` options.
 #[derive(Debug, Args)]
 pub struct BenchArgs {
     /// One JSON object per figure on stdout.
@@ -138,7 +138,7 @@ fn fmt(v: f64) -> String {
     }
 }
 
-/// Runs `mti bench`.
+/// Runs `mti-dev bench`.
 pub fn run(_common: &Common, args: BenchArgs) -> Result<()> {
     mti_schemas::config::check_range("command line", "--rate", args.rate, 1.0, 2000.0)?;
     let want = |g: Group| args.only.is_empty() || args.only.contains(&g);

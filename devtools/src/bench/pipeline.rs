@@ -1,6 +1,6 @@
 //! The multi-process runs: the real pipeline (mti-driver → mti-filter → an mti-client
 //! subscription in this process) and its two baselines of the same shape (bare iceoryx2 and
-//! Unix datagram sockets, publisher and relay being `mti bench-role` processes), each on its
+//! Unix datagram sockets, publisher and relay being `mti-dev bench-role` processes), each on its
 //! own isolated iceoryx2 instance.
 
 use super::iso::{Instance, cpu_ns, rss_mib, sibling};
@@ -398,7 +398,7 @@ fn role_args<'a>(role: &'a str, wake: Wake, extra: &[&'a str]) -> Vec<&'a str> {
 fn iox_latency(wake: Wake, rate: f64, count: u64, warm: u64) -> Result<Latency> {
     let mut inst = Instance::new("")?;
     let rx = IoxReceiver::new(&inst, ClientConfig::default().buffer_size)?;
-    let mti = std::env::current_exe().context("locating the mti executable")?;
+    let mti = std::env::current_exe().context("locating the mti-dev executable")?;
     let relay = inst.spawn(&mti, &role_args("iox-relay", wake, &[]))?;
     wait_subscribers(&rx.hop1.data, 1, &mut inst, relay)?;
     rx.attach(&mut inst, relay)?;
@@ -426,7 +426,7 @@ fn uds_latency(wake: Wake, rate: f64, count: u64, warm: u64) -> Result<Latency> 
     let relay_path = inst.dir().join("relay.sock");
     let sock = UnixDatagram::bind(&recv_path)
         .with_context(|| format!("binding {}", recv_path.display()))?;
-    let mti = std::env::current_exe().context("locating the mti executable")?;
+    let mti = std::env::current_exe().context("locating the mti-dev executable")?;
     let (bind_s, to_s) = (
         relay_path.display().to_string(),
         recv_path.display().to_string(),
@@ -531,7 +531,7 @@ pub fn cpu(kind: Kind, rate: f64, window: Duration) -> Result<Cpu> {
         Kind::Iox => {
             let mut inst = Instance::new("")?;
             let rx = IoxReceiver::new(&inst, ClientConfig::default().buffer_size)?;
-            let mti = std::env::current_exe().context("locating the mti executable")?;
+            let mti = std::env::current_exe().context("locating the mti-dev executable")?;
             let relay = inst.spawn(&mti, &role_args("iox-relay", Wake::Event, &[]))?;
             wait_subscribers(&rx.hop1.data, 1, &mut inst, relay)?;
             rx.attach(&mut inst, relay)?;
@@ -664,7 +664,7 @@ pub fn replay(kind: Kind, file: &std::path::Path, expected: u64) -> Result<Repla
         Kind::Iox => {
             let mut inst = Instance::new("")?;
             let rx = IoxReceiver::new(&inst, REPLAY_BUFFER)?;
-            let mti = std::env::current_exe().context("locating the mti executable")?;
+            let mti = std::env::current_exe().context("locating the mti-dev executable")?;
             let buffer = REPLAY_BUFFER.to_string();
             let relay = inst.spawn(
                 &mti,

@@ -1,16 +1,16 @@
-//! The baseline pipelines' processes, run by re-executing `mti` with the hidden `bench-role`
+//! The baseline pipelines' processes, run by re-executing `mti-dev` with the hidden `bench-role`
 //! subcommand: a publisher and a relay over bare iceoryx2 (the same payloads as the raw and
 //! filtered samples, the same service settings, an event service notified after each send,
 //! a WaitSet in the relay — or spinning), and the same two roles over Unix datagram sockets
 //! (blocking `recv`, or non-blocking spinning). The third process, the receiver, is the bench
 //! itself.
 
-use crate::common::Common;
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
+use mti_logging::Common;
 use mti_schemas::config::TransportConfig;
 use mti_schemas::time::monotonic_ns;
 use mti_schemas::{FilteredImuSample, RawImuSample};
@@ -47,7 +47,7 @@ pub enum Role {
     UdsRelay,
 }
 
-/// `mti bench-role`: one process of a baseline pipeline (used by `mti bench`).
+/// `mti-dev bench-role`: one process of a baseline pipeline (used by `mti-dev bench`).
 #[derive(Debug, Args)]
 pub struct RoleArgs {
     /// The role.
@@ -78,7 +78,7 @@ pub struct RoleArgs {
 
 /// Runs a role until its count is reached or SIGTERM.
 pub fn run(common: &Common, args: RoleArgs) -> Result<()> {
-    let stop = crate::common::stop_flag()?;
+    let stop = mti_logging::stop_flag()?;
     let file = common.file()?;
     let transport: TransportConfig = file.section("transport")?;
     match args.role {

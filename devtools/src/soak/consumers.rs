@@ -1,4 +1,4 @@
-//! The soak's two consumers, threads of `mti soak` that link `mti-client` like any
+//! The soak's two consumers, threads of `mti-dev soak` that link `mti-client` like any
 //! application: a fast one (one event-driven thread per topic, reading every sample of `raw`
 //! and `filtered`; its `raw` samples feed the [`super::ledger`], its `filtered` ones the
 //! latency) and a slow one (reads both topics in bursts, with pauses now and then longer than

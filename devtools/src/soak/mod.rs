@@ -1,4 +1,4 @@
-//! `mti soak`: the whole serial pipeline at a high rate for a long time, with faults on the
+//! `mti-dev soak`: the whole serial pipeline at a high rate for a long time, with faults on the
 //! line, and what it lost, restarted, took in latency and held in memory over time.
 //!
 //! In an isolated iceoryx2 instance (its own prefix and root path, removed at the end):
@@ -23,7 +23,6 @@ mod report;
 mod supervise;
 
 use crate::bench::iso::{Instance, sibling};
-use crate::common::{Common, stop_flag};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use consumers::{Consumers, Tallies};
@@ -31,6 +30,7 @@ use counters::{Counters, DriverCounters, driver_counters, final_sum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use ledger::{Ledger, Published};
 use memory::Mem;
+use mti_logging::{Common, stop_flag};
 use report::{Checks, ConsumerCounts, Interval, Latency, Restarts, Rss, RssGrowth, Summary};
 use std::io::{IsTerminal, Read};
 use std::path::{Path, PathBuf};
@@ -39,7 +39,7 @@ use std::sync::mpsc::Receiver;
 use std::time::{Duration, Instant};
 use supervise::Supervised;
 
-/// `mti soak` options.
+/// `mti-dev soak` options.
 #[derive(Debug, Args)]
 pub struct SoakArgs {
     /// How long the driver runs: seconds, or with a unit (`90s`, `30m`, `2h`).
@@ -373,7 +373,7 @@ fn published(t: &Tallies) -> u64 {
     t.fast_raw.received() + t.fast_raw.missed()
 }
 
-/// Runs `mti soak`.
+/// Runs `mti-dev soak`.
 pub fn run(common: &Common, args: SoakArgs) -> Result<()> {
     mti_schemas::config::check_range("command line", "--rate", args.rate, 1.0, 2000.0)?;
     mti_schemas::config::check_range(

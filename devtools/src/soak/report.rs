@@ -1,4 +1,4 @@
-//! What `mti soak` prints: one [`Interval`] per `--interval`, a [`Summary`] at the end, as
+//! What `mti-dev soak` prints: one [`Interval`] per `--interval`, a [`Summary`] at the end, as
 //! text lines or (`--json`) one JSON object per line.
 
 use super::consumers::{Tallies, TopicTally};
@@ -74,7 +74,7 @@ pub struct Rss {
     pub filter: Option<f64>,
     /// `mti-driver emulate`.
     pub emulator: Option<f64>,
-    /// This `mti soak` process (the consumers and the ledger).
+    /// This `mti-dev soak` process (the consumers and the ledger).
     pub mti: Option<f64>,
 }
 
