@@ -51,6 +51,7 @@ impl StatsReporter {
             stamp_ns: monotonic_ns(),
             published: self.published,
             sessions: self.sessions,
+            dead_nodes_cleaned: mti_transport::dead_nodes_cleaned(),
             stopped: phase.stopped_field(),
             ..DriverStats::default()
         };

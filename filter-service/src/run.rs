@@ -32,6 +32,7 @@ pub fn filter_stats(stats: &ServiceStats, phase: Phase) -> FilterStats {
         published: stats.published,
         sessions: stats.bank.sessions,
         missed: stats.bank.missed,
+        dead_nodes_cleaned: mti_transport::dead_nodes_cleaned(),
         stopped: phase.stopped_field(),
     }
 }

@@ -26,7 +26,7 @@ impl Phase {
 
 /// The driver's counters since it started (over every session and reconnection).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize)]
-#[type_name("mti.DriverStats.v1")]
+#[type_name("mti.DriverStats.v2")]
 #[repr(C)]
 pub struct DriverStats {
     /// The current session id (as in the samples' `session`).
@@ -59,13 +59,16 @@ pub struct DriverStats {
     pub reconnects: u64,
     /// Serial: times the device restarted (its SampleTimeFine went back).
     pub device_restarts: u64,
+    /// Dead iceoryx2 nodes (processes killed without cleaning up) the driver removed, or waited
+    /// for another process to remove, as it created its node.
+    pub dead_nodes_cleaned: u64,
     /// 1 in the sample the driver sends as it stops (the final counts), else 0.
     pub stopped: u64,
 }
 
 /// The filter service's counters since it started.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize)]
-#[type_name("mti.FilterStats.v1")]
+#[type_name("mti.FilterStats.v2")]
 #[repr(C)]
 pub struct FilterStats {
     /// When these counts were taken, `CLOCK_MONOTONIC` ns.
@@ -76,6 +79,9 @@ pub struct FilterStats {
     pub sessions: u64,
     /// Raw samples the service missed (its `raw` queue overflowed).
     pub missed: u64,
+    /// Dead iceoryx2 nodes (processes killed without cleaning up) the service removed, or
+    /// waited for another process to remove, as it created its node.
+    pub dead_nodes_cleaned: u64,
     /// 1 in the sample the service sends as it stops (the final counts), else 0.
     pub stopped: u64,
 }
@@ -88,7 +94,7 @@ mod tests {
     fn the_type_name_is_versioned_and_json_round_trips() {
         // SAFETY: type_name only returns the static string set by the derive.
         let name = unsafe { DriverStats::type_name() };
-        assert_eq!(name, "mti.DriverStats.v1");
+        assert_eq!(name, "mti.DriverStats.v2");
         let s = DriverStats {
             session: 7,
             lost_frames: 3,

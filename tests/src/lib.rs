@@ -1,8 +1,9 @@
 //! Harness for the multi-process integration tests: an isolated iceoryx2 instance per test
 //! (unique prefix and root path, removed afterwards), and child processes of the real
 //! binaries that are killed when the test ends. [`serial`]: the emulator + serial driver
-//! runs of the serial tests.
+//! runs of the serial tests; [`fault_client`]: the typed records of `mti-fault-client`.
 
+pub mod fault_client;
 pub mod serial;
 
 use anyhow::{Context, Result, bail};

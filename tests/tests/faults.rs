@@ -1,8 +1,8 @@
 //! Fault injection (issue 8, acceptance 1 and 2).
 //!
 //! - `random_kill_rounds_recover_within_2_s_and_accounting_is_exact`: `mti up` (simulator at
-//!   400 Hz) and a client process (`mti-fault-client`, which logs every sample as the client
-//!   library reported it); `FAULT_ROUNDS` rounds (default 8; `FAULT_SEED` fixes the schedule)
+//!   400 Hz) and a client process (`mti-fault-client`, which records every sample as the client
+//!   library reported it, typed: [`mti_tests::fault_client::FaultRecord`]); `FAULT_ROUNDS` rounds (default 8; `FAULT_SEED` fixes the schedule)
 //!   each `kill -9` one random role (driver, filter, client) at a random moment. Each round must
 //!   recover (new samples reach the client) within 2 s, no log may show a stale-resource or
 //!   other iceoryx2 error, and every client's per-session received + missed must equal what the
@@ -18,10 +18,12 @@
 use anyhow::{Context, Result, bail, ensure};
 use mti_client::Client;
 use mti_schemas::config::{ClientConfig, TransportConfig};
+use mti_schemas::names::Topic;
 use mti_schemas::time::monotonic_ns;
-use mti_tests::{Instance, LogTail, Proc, Rng, alive, child_named};
+use mti_tests::fault_client::{FaultRecord, RecordTail, StallPhase, read_records};
+use mti_tests::{Instance, Proc, Rng, alive, child_named};
 use std::collections::{BTreeMap, HashMap, HashSet};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
@@ -29,10 +31,10 @@ use std::time::{Duration, Instant};
 const RATE_HZ: f64 = 400.0;
 const CLIENT: &str = "mti-fault-client";
 
-/// One sample as a client process logged it.
+/// One sample as a client process recorded it.
 #[derive(Debug, Clone, Copy)]
 struct Rec {
-    topic: char,
+    topic: Topic,
     session: u64,
     seq: u64,
     missed_before: u64,
@@ -42,21 +44,68 @@ struct Rec {
     recv_ns: u64,
 }
 
-fn parse_rec(line: &str) -> Option<Rec> {
-    let f: Vec<&str> = line.split_whitespace().collect();
-    if f.len() != 9 || f[0] != "s" {
-        return None;
+impl Rec {
+    /// The sample of a `sample` record.
+    fn of(r: &FaultRecord) -> Option<Rec> {
+        match *r {
+            FaultRecord::Sample {
+                topic,
+                session,
+                seq,
+                missed_before,
+                new_session,
+                stamp_ns,
+                origin_publish_ns,
+                recv_ns,
+            } => Some(Rec {
+                topic,
+                session,
+                seq,
+                missed_before,
+                new_session,
+                stamp_ns,
+                origin_publish_ns,
+                recv_ns,
+            }),
+            _ => None,
+        }
     }
-    let n = |i: usize| f[i].parse::<u64>().ok();
-    Some(Rec {
-        topic: f[1].chars().next()?,
-        session: n(2)?,
-        seq: n(3)?,
-        missed_before: n(4)?,
-        new_session: n(5)? == 1,
-        stamp_ns: n(6)?,
-        origin_publish_ns: n(7)?,
-        recv_ns: n(8)?,
+}
+
+/// A fault client process and the file of its typed records.
+struct FaultClient {
+    proc: Proc,
+    records: PathBuf,
+}
+
+impl std::ops::Deref for FaultClient {
+    type Target = Proc;
+    fn deref(&self) -> &Proc {
+        &self.proc
+    }
+}
+
+impl std::ops::DerefMut for FaultClient {
+    fn deref_mut(&mut self) -> &mut Proc {
+        &mut self.proc
+    }
+}
+
+/// Starts `mti-fault-client` with `args`, recording into a file of the instance's folder.
+fn spawn_client(inst: &Instance, args: &[&str]) -> Result<FaultClient> {
+    static N: AtomicU64 = AtomicU64::new(0);
+    let records = inst.dir().join(format!(
+        "fault-client-{}.jsonl",
+        N.fetch_add(1, Ordering::Relaxed)
+    ));
+    let path = records
+        .to_str()
+        .context("a records path that is not UTF-8")?;
+    let mut all = vec!["--records", path];
+    all.extend_from_slice(args);
+    Ok(FaultClient {
+        proc: inst.spawn(CLIENT, &all)?,
+        records,
     })
 }
 
@@ -67,60 +116,46 @@ struct ClientLog {
     recs: Vec<Rec>,
     /// `stats` lines that disagree with the samples logged before them.
     stats_mismatches: Vec<String>,
-    /// The last `stats` line per topic: received, missed, sessions, backwards.
-    last_stats: HashMap<char, [u64; 4]>,
-    stall: Vec<(String, u64, u64)>,
+    /// The last `stats` record per topic: received, missed, sessions, backwards.
+    last_stats: HashMap<Topic, [u64; 4]>,
+    stall: Vec<(StallPhase, u64, u64)>,
     ended: bool,
-    /// Log lines at WARN or ERROR level.
-    warnings: Vec<String>,
 }
 
 fn read_client_log(path: &Path) -> Result<ClientLog> {
-    let text = std::fs::read_to_string(path)?;
-    // a client killed mid-line leaves a partial last line: not a report
-    let complete = match text.rfind('\n') {
-        Some(i) => &text[..=i],
-        None => "",
-    };
     let mut log = ClientLog::default();
     // per topic: received, missed, sessions seen
-    let mut counts: HashMap<char, (u64, u64, HashSet<u64>)> = HashMap::new();
-    for line in complete.lines() {
-        let f: Vec<&str> = line.split_whitespace().collect();
-        match f.first().copied() {
-            Some("s") => {
-                let r = parse_rec(line).with_context(|| format!("bad line `{line}`"))?;
+    let mut counts: HashMap<Topic, (u64, u64, HashSet<u64>)> = HashMap::new();
+    for record in read_records(path)? {
+        match record {
+            FaultRecord::Sample { .. } => {
+                let Some(r) = Rec::of(&record) else { continue };
                 let c = counts.entry(r.topic).or_default();
                 c.0 += 1;
                 c.1 += r.missed_before;
                 c.2.insert(r.session);
                 log.recs.push(r);
             }
-            Some("stats") if f.len() == 6 => {
-                let topic = f[1].chars().next().unwrap_or('?');
-                let v: Vec<u64> = f[2..].iter().filter_map(|x| x.parse().ok()).collect();
-                ensure!(v.len() == 4, "bad line `{line}`");
-                let st = [v[0], v[1], v[2], v[3]];
+            FaultRecord::Stats {
+                topic,
+                received,
+                missed,
+                sessions,
+                backwards,
+            } => {
+                let st = [received, missed, sessions, backwards];
                 let c = counts.entry(topic).or_default();
                 let logged = [c.0, c.1, c.2.len() as u64, 0];
                 if st != logged {
-                    log.stats_mismatches
-                        .push(format!("{line} but the samples logged say {logged:?}"));
+                    log.stats_mismatches.push(format!(
+                        "{record:?} but the samples recorded say {logged:?}"
+                    ));
                 }
                 log.last_stats.insert(topic, st);
             }
-            Some("ready") => log.ready_ns = f.get(1).and_then(|x| x.parse().ok()),
-            Some("stall") if f.len() == 4 => log.stall.push((
-                f[1].to_owned(),
-                f[2].parse().unwrap_or(0),
-                f[3].parse().unwrap_or(0),
-            )),
-            Some("end") => log.ended = true,
-            _ => {
-                if line.contains("WARN") || line.contains("ERROR") || line.contains("panicked") {
-                    log.warnings.push(line.to_owned());
-                }
-            }
+            FaultRecord::Ready { ns } => log.ready_ns = Some(ns),
+            FaultRecord::Stall { phase, ns, held } => log.stall.push((phase, ns, held)),
+            FaultRecord::End { .. } => log.ended = true,
         }
     }
     Ok(log)
@@ -209,13 +244,6 @@ fn run_witness(
     Ok(w)
 }
 
-/// The value of ` key=` in a log line.
-fn field<'a>(line: &'a str, key: &str) -> Option<&'a str> {
-    let pat = format!("{key}="); // text-ok: left, the dead-node cleanup count has no service yet
-    let i = line.find(&pat)? + pat.len();
-    line[i..].split_whitespace().next()
-}
-
 /// The result of checking one client's accounting against the witness.
 #[derive(Debug, Default)]
 struct Accounting {
@@ -244,7 +272,7 @@ struct Accounting {
 fn check_client(
     name: &str,
     log: &ClientLog,
-    topic: char,
+    topic: Topic,
     truth: &Witness,
     final_session_done: bool,
     acc: &mut Accounting,
@@ -262,7 +290,7 @@ fn check_client(
     let n_segments = segments.len();
     for (i, seg) in segments.iter().enumerate() {
         let session = seg[0].session;
-        let tag = format!("{name} {topic} session {session:016x}");
+        let tag = format!("{name} {topic:?} session {session:016x}");
         acc.segments += 1;
         if !seen.insert(session) {
             acc.failures
@@ -292,10 +320,12 @@ fn check_client(
                     "{tag}: seq {} received, but only {published} published",
                     r.seq
                 )),
-                Some(&p) if topic == 'r' && p != r.origin_publish_ns => acc.failures.push(format!(
-                    "{tag}: seq {} is not the sample the driver published",
-                    r.seq
-                )),
+                Some(&p) if topic == Topic::Raw && p != r.origin_publish_ns => {
+                    acc.failures.push(format!(
+                        "{tag}: seq {} is not the sample the driver published",
+                        r.seq
+                    ))
+                }
                 _ => {}
             }
         }
@@ -339,8 +369,10 @@ fn check_client(
     if let Some(st) = log.last_stats.get(&topic)
         && st[3] != 0
     {
-        acc.failures
-            .push(format!("{name} {topic}: {} samples went backwards", st[3]));
+        acc.failures.push(format!(
+            "{name} {topic:?}: {} samples went backwards",
+            st[3]
+        ));
     }
     for m in &log.stats_mismatches {
         acc.failures.push(format!("{name}: {m}"));
@@ -431,7 +463,7 @@ fn sigkill(pid: u32) {
 /// Follows the current client's log until a sample shows the pipeline recovered from `role`
 /// killed at `kill_ns` (session `killed_session` was current). Returns the recovery time.
 fn await_recovery(
-    tail: &mut LogTail,
+    tail: &mut RecordTail,
     role: Role,
     kill_ns: u64,
     killed_session: u64,
@@ -440,8 +472,8 @@ fn await_recovery(
     let deadline = Instant::now() + timeout;
     let (mut raw_at, mut filtered_at) = (None::<u64>, None::<u64>);
     loop {
-        for line in tail.lines() {
-            let Some(r) = parse_rec(&line) else { continue };
+        for record in tail.records()? {
+            let Some(r) = Rec::of(&record) else { continue };
             if r.recv_ns <= kill_ns {
                 continue;
             }
@@ -454,7 +486,7 @@ fn await_recovery(
                 Role::Client => true,
             };
             if fresh {
-                let slot = if r.topic == 'r' {
+                let slot = if r.topic == Topic::Raw {
                     &mut raw_at
                 } else {
                     &mut filtered_at
@@ -502,8 +534,8 @@ fn random_kill_rounds_recover_within_2_s_and_accounting_is_exact() -> Result<()>
         .context("the witness did not subscribe")?;
 
     let mut up = inst.spawn("mti", &["up", "--rate", "400", "--status-every", "0"])?;
-    let mut clients: Vec<Proc> = vec![inst.spawn(CLIENT, &[])?];
-    let mut tail = LogTail::new(&clients[0].log);
+    let mut clients: Vec<FaultClient> = vec![spawn_client(&inst, &[])?];
+    let mut tail = RecordTail::new(&clients[0].records);
     // the pipeline runs when the client gets filtered samples
     await_recovery(&mut tail, Role::Client, 0, 0, Duration::from_secs(20))
         .context("the pipeline did not start")?;
@@ -555,8 +587,8 @@ fn random_kill_rounds_recover_within_2_s_and_accounting_is_exact() -> Result<()>
                     let c = clients.last_mut().context("no client")?;
                     c.signal(libc::SIGKILL);
                     c.wait_exit(Duration::from_secs(2))?;
-                    let new = inst.spawn(CLIENT, &[])?;
-                    tail = LogTail::new(&new.log);
+                    let new = spawn_client(&inst, &[])?;
+                    tail = RecordTail::new(&new.records);
                     clients.push(new);
                 }
             }
@@ -661,17 +693,17 @@ fn random_kill_rounds_recover_within_2_s_and_accounting_is_exact() -> Result<()>
     let mut acc = Accounting::default();
     let mut warnings = Vec::new();
     for (k, c) in clients.iter().enumerate() {
-        let log = read_client_log(&c.log)?;
+        let log = read_client_log(&c.records)?;
         let is_last = k + 1 == clients.len();
         ensure!(log.ready_ns.is_some(), "client {k} never got ready");
         ensure!(
             !is_last || log.ended,
             "the last client did not finish cleanly"
         );
-        for topic in ['r', 'f'] {
+        for topic in [Topic::Raw, Topic::Filtered] {
             check_client(&format!("client {k}"), &log, topic, &truth, false, &mut acc);
         }
-        warnings.extend(bad_lines(&log.warnings.join("\n")));
+        warnings.extend(bad_lines(&c.log_text()));
     }
     // mti up's own log holds the driver's and the filter's: nothing stale, no error.
     let up_log = up.log_text();
@@ -762,7 +794,7 @@ fn rate_in(stamps: impl Iterator<Item = u64>, from: u64, to: u64) -> f64 {
 #[test]
 fn a_stuck_consumer_changes_no_rate_and_is_told_its_exact_loss() -> Result<()> {
     let inst = Instance::new("")?;
-    let mut normal = inst.spawn(CLIENT, &[])?;
+    let mut normal = spawn_client(&inst, &[])?;
     // one holds all it may borrow (16 of each topic) while it reads nothing, one just stops
     let stall = |hold: &'static str| {
         [
@@ -774,13 +806,19 @@ fn a_stuck_consumer_changes_no_rate_and_is_told_its_exact_loss() -> Result<()> {
             hold,
         ]
     };
-    let mut holder = inst.spawn(CLIENT, &stall("16"))?;
-    let mut stopper = inst.spawn(CLIENT, &stall("0"))?;
+    let mut holder = spawn_client(&inst, &stall("16"))?;
+    let mut stopper = spawn_client(&inst, &stall("0"))?;
     // all three subscribed before the filter and the driver start: each sees the whole session
     let deadline = Instant::now() + Duration::from_secs(20);
-    let ready = |c: &Proc| c.log_text().lines().any(|l| l.starts_with("ready ")); // text-ok: the fault client's record (its stdout)
+    // (the client creates its records file as it starts)
+    let ready = |c: &FaultClient| -> Result<bool> {
+        Ok(c.records.exists()
+            && read_records(&c.records)?
+                .iter()
+                .any(|r| matches!(r, FaultRecord::Ready { .. })))
+    };
     for c in [&normal, &holder, &stopper] {
-        while !ready(c) {
+        while !ready(c)? {
             ensure!(Instant::now() < deadline, "a client did not get ready");
             std::thread::sleep(Duration::from_millis(10));
         }
@@ -796,7 +834,10 @@ fn a_stuck_consumer_changes_no_rate_and_is_told_its_exact_loss() -> Result<()> {
     let mut driver = inst.spawn("mti-driver", &["--rate", "400", "--seed", "3"])?;
     // run until the stall is over and 2 s more
     let deadline = Instant::now() + Duration::from_secs(30);
-    let mut tails = [LogTail::new(&holder.log), LogTail::new(&stopper.log)];
+    let mut tails = [
+        RecordTail::new(&holder.records),
+        RecordTail::new(&stopper.records),
+    ];
     let mut over = [false, false];
     while over != [true, true] {
         ensure!(
@@ -804,7 +845,15 @@ fn a_stuck_consumer_changes_no_rate_and_is_told_its_exact_loss() -> Result<()> {
             "the stuck clients did not finish their stall"
         );
         for (t, o) in tails.iter_mut().zip(over.iter_mut()) {
-            *o |= t.lines().iter().any(|l| l.starts_with("stall end"));
+            *o |= t.records()?.iter().any(|r| {
+                matches!(
+                    r,
+                    FaultRecord::Stall {
+                        phase: StallPhase::End,
+                        ..
+                    }
+                )
+            });
         }
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -820,10 +869,10 @@ fn a_stuck_consumer_changes_no_rate_and_is_told_its_exact_loss() -> Result<()> {
     ensure!(driver.wait_exit(Duration::from_secs(5))? == Some(0));
     ensure!(filter.wait_exit(Duration::from_secs(5))? == Some(0));
 
-    let n = read_client_log(&normal.log)?;
+    let n = read_client_log(&normal.records)?;
     let stuck = [
-        ("holder", read_client_log(&holder.log)?, 32),
-        ("stopper", read_client_log(&stopper.log)?, 0),
+        ("holder", read_client_log(&holder.records)?, 32),
+        ("stopper", read_client_log(&stopper.records)?, 0),
     ];
     // the window in which both are stuck
     let (mut start, mut end) = (0u64, u64::MAX);
@@ -831,13 +880,13 @@ fn a_stuck_consumer_changes_no_rate_and_is_told_its_exact_loss() -> Result<()> {
         let (from, held_start) = s
             .stall
             .iter()
-            .find(|x| x.0 == "start")
+            .find(|x| x.0 == StallPhase::Start)
             .map(|x| (x.1, x.2))
             .with_context(|| format!("{name}: no stall start"))?;
         let to = s
             .stall
             .iter()
-            .find(|x| x.0 == "end")
+            .find(|x| x.0 == StallPhase::End)
             .map(|x| x.1)
             .with_context(|| format!("{name}: no stall end"))?;
         ensure!(
@@ -860,14 +909,14 @@ fn a_stuck_consumer_changes_no_rate_and_is_told_its_exact_loss() -> Result<()> {
         "baseline window too short"
     );
 
-    let of = |log: &ClientLog, topic: char| -> Vec<Rec> {
+    let of = |log: &ClientLog, topic: Topic| -> Vec<Rec> {
         log.recs
             .iter()
             .filter(|r| r.topic == topic)
             .copied()
             .collect()
     };
-    let (nr, nf) = (of(&n, 'r'), of(&n, 'f'));
+    let (nr, nf) = (of(&n, Topic::Raw), of(&n, Topic::Filtered));
     // the driver's rate: its samples' publish stamps; the filter's and the normal client's:
     // what the normal client received, by its receive stamps; the device clock: stamp_ns
     let rates = [
@@ -916,10 +965,13 @@ fn a_stuck_consumer_changes_no_rate_and_is_told_its_exact_loss() -> Result<()> {
         max_gap as f64 / 1e6
     );
 
-    for ((name, s, _), topic) in stuck.iter().flat_map(|x| [(x, 'r'), (x, 'f')]) {
+    for ((name, s, _), topic) in stuck
+        .iter()
+        .flat_map(|x| [(x, Topic::Raw), (x, Topic::Filtered)])
+    {
         let normal_recs = of(&n, topic);
         let stuck_recs = of(s, topic);
-        ensure!(!stuck_recs.is_empty(), "{name} got no {topic}");
+        ensure!(!stuck_recs.is_empty(), "{name} got no {topic:?}");
         let session = normal_recs[0].session;
         ensure!(
             normal_recs
@@ -932,7 +984,7 @@ fn a_stuck_consumer_changes_no_rate_and_is_told_its_exact_loss() -> Result<()> {
         let normal_missed: u64 = normal_recs.iter().map(|r| r.missed_before).sum();
         ensure!(
             normal_missed == 0,
-            "normal client missed {normal_missed} {topic} samples"
+            "normal client missed {normal_missed} {topic:?} samples"
         );
         let normal_set: HashSet<u64> = normal_recs.iter().map(|r| r.seq).collect();
         // all three are stopped together, so either may have read a last sample the other
@@ -947,7 +999,7 @@ fn a_stuck_consumer_changes_no_rate_and_is_told_its_exact_loss() -> Result<()> {
         let uncovered: Vec<u64> = (f..=l).filter(|q| !normal_set.contains(q)).collect();
         ensure!(
             uncovered.is_empty(),
-            "the normal client does not cover {f}..={l}: it lacks {} seq values, first {:?}; its {topic} seq run {:?}..={:?}",
+            "the normal client does not cover {f}..={l}: it lacks {} seq values, first {:?}; its {topic:?} seq run {:?}..={:?}",
             uncovered.len(),
             &uncovered[..uncovered.len().min(12)],
             normal_recs.first().map(|r| r.seq),
@@ -957,7 +1009,7 @@ fn a_stuck_consumer_changes_no_rate_and_is_told_its_exact_loss() -> Result<()> {
         let reported: u64 = stuck_recs.iter().map(|r| r.missed_before).sum();
         let stats_missed = s.last_stats.get(&topic).map(|st| st[1]);
         eprintln!(
-            "{name} {topic}: received {} of seq {f}..={l}; true loss {true_loss}, reported missed {reported} (stats {stats_missed:?})",
+            "{name} {topic:?}: received {} of seq {f}..={l}; true loss {true_loss}, reported missed {reported} (stats {stats_missed:?})",
             stuck_recs.len()
         );
         ensure!(
@@ -966,7 +1018,7 @@ fn a_stuck_consumer_changes_no_rate_and_is_told_its_exact_loss() -> Result<()> {
         );
         if reported != true_loss || stats_missed != Some(true_loss) {
             failures.push(format!(
-                "{name} {topic}: true loss {true_loss}, reported {reported}, stats {stats_missed:?}"
+                "{name} {topic:?}: true loss {true_loss}, reported {reported}, stats {stats_missed:?}"
             ));
         }
         failures.extend(
@@ -1058,22 +1110,32 @@ fn a_killed_pipeline_leaves_nothing_that_blocks_an_unsupervised_restart() -> Res
     let took = started.elapsed();
     ensure!(second != first);
     let after = node_states(&inst)?;
-    let cleaned: usize = [&driver2, &filter2]
-        .iter()
-        .map(|p| {
-            p.log_text()
-                .lines()
-                .filter(|l| l.contains("cleaned up after dead iceoryx2 nodes"))
-                .filter_map(|l| field(l, "dead_nodes").and_then(|v| v.parse::<usize>().ok()))
-                .sum::<usize>()
-        })
-        .sum();
+    // what each new process cleaned up, from its counters (the filter sends them as it starts,
+    // the driver once a second): the count is final once the node exists
+    let watcher = inst.client()?;
+    let (driver_stats, filter_stats) = (
+        watcher.subscribe_stats()?,
+        watcher.subscribe_filter_stats()?,
+    );
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let (driver_cleaned, filter_cleaned) = loop {
+        if let (Some(d), Some(f)) = (driver_stats.latest()?, filter_stats.latest()?) {
+            break (d.dead_nodes_cleaned, f.dead_nodes_cleaned);
+        }
+        ensure!(
+            Instant::now() < deadline,
+            "no counters from the new driver and filter"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    drop((driver_stats, filter_stats, watcher));
+    let cleaned = driver_cleaned + filter_cleaned;
     let left: Vec<&String> = stale
         .iter()
         .filter(|f| inst.shm_files().contains(f))
         .collect();
     eprintln!(
-        "restart: samples of a new session after {:.0} ms; nodes (alive, dead) {after:?}; the new processes report {cleaned} dead nodes cleaned up; {} of the {} old files in /dev/shm still exist",
+        "restart: samples of a new session after {:.0} ms; nodes (alive, dead) {after:?}; the new processes report {cleaned} dead nodes cleaned up (driver {driver_cleaned}, filter {filter_cleaned}); {} of the {} old files in /dev/shm still exist",
         took.as_secs_f64() * 1e3,
         left.len(),
         stale.len()
@@ -1084,8 +1146,8 @@ fn a_killed_pipeline_leaves_nothing_that_blocks_an_unsupervised_restart() -> Res
     );
     // each new process reports the dead nodes it removed or waited for another to remove
     ensure!(
-        (2..=4).contains(&cleaned),
-        "the new processes report {cleaned} dead nodes cleaned up: not 2 in all at least and 2 each at most"
+        (2..=4).contains(&cleaned) && driver_cleaned <= 2 && filter_cleaned <= 2,
+        "the new processes report {cleaned} dead nodes cleaned up (driver {driver_cleaned}, filter {filter_cleaned}): not 2 in all at least and 2 each at most"
     );
     let mut bad = Vec::new();
     for p in [&driver2, &filter2] {

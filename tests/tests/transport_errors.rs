@@ -68,6 +68,53 @@ fn a_sample_layout_of_another_build_is_told_by_variant() -> Result<()> {
     Ok(())
 }
 
+/// `DriverStats` as a build before `dead_nodes_cleaned` has it: its type name and layout.
+#[derive(Debug, Clone, Copy, Default, ZeroCopySend)]
+#[type_name("mti.DriverStats.v1")]
+#[repr(C)]
+struct DriverStatsV1 {
+    session: u64,
+    stamp_ns: u64,
+    published: u64,
+    sessions: u64,
+    samples: u64,
+    lost_frames: u64,
+    duplicate_frames: u64,
+    bad_mtdata2: u64,
+    frames: u64,
+    bad_checksums: u64,
+    bad_headers: u64,
+    bytes_skipped: u64,
+    bytes_consumed: u64,
+    reconnects: u64,
+    device_restarts: u64,
+    stopped: u64,
+}
+
+#[test]
+fn a_driver_of_the_previous_counters_layout_is_told_by_variant() -> Result<()> {
+    let inst = Instance::new("")?;
+    let config = iceoryx_config(&inst.transport)?;
+    let old = create_node(&config, "old-driver")?;
+    // a driver of the previous build sends its counters on `mti/imu0/stats`
+    let name = mti_schemas::names::stats_service_name("imu0");
+    let publisher = mti_transport::LatestPublisher::<DriverStatsV1>::create(&old, &name)?;
+    publisher.publish(&DriverStatsV1 {
+        published: 5,
+        ..DriverStatsV1::default()
+    })?;
+    // this build's reader of the counters is refused by variant, never handed those bytes
+    let client = inst.client()?;
+    let Err(e) = client.subscribe_stats() else {
+        bail!("a subscription to the counters of another layout was accepted");
+    };
+    let ClientError::Transport(t) = &e else {
+        bail!("not a transport error: {e:?}");
+    };
+    ensure!(t.is_incompatible_layout() && !t.is_taken(), "{e:?}");
+    Ok(())
+}
+
 #[test]
 fn a_second_publisher_is_told_by_variant_with_the_holder() -> Result<()> {
     let inst = Instance::new("")?;

@@ -205,9 +205,20 @@ pub fn iceoryx_config(t: &TransportConfig) -> Result<Config, InstanceError> {
 /// How long `create_node` waits for another process that is cleaning up the same dead node.
 const DEAD_NODE_CLEANUP_WAIT: std::time::Duration = std::time::Duration::from_secs(1);
 
+/// Dead nodes this process's [`create_node`] calls have cleaned up (or waited for another
+/// process to clean up) since it started.
+static DEAD_NODES_CLEANED: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// The dead nodes this process's [`create_node`] calls have cleaned up, or waited for another
+/// process to clean up, since the process started: what its counters on the stats services
+/// report (`dead_nodes_cleaned` of `DriverStats` and `FilterStats`).
+pub fn dead_nodes_cleaned() -> u64 {
+    DEAD_NODES_CLEANED.load(std::sync::atomic::Ordering::Relaxed)
+}
+
 /// Creates a node in the given instance, then removes what dead nodes of the instance left
 /// behind (processes killed without cleaning up), so that their stale ports never block this
-/// process's services; logs how many it cleaned up. Signal handling is left to the process
+/// process's services; logs how many it cleaned up and counts them ([`dead_nodes_cleaned`]). Signal handling is left to the process
 /// (iceoryx2's own handler would fight the binaries' Ctrl-C handling).
 pub fn create_node(config: &Config, name: &str) -> Result<Node<Ipc>, TransportError> {
     let node_name = NodeName::new(name).map_err(|source| NodeError::Name {
@@ -227,6 +238,7 @@ pub fn create_node(config: &Config, name: &str) -> Result<Node<Ipc>, TransportEr
         })?;
     owner_only_mgmt_segment(config);
     let cleanup = node.blocking_cleanup_dead_nodes(DEAD_NODE_CLEANUP_WAIT);
+    DEAD_NODES_CLEANED.fetch_add(cleanup.cleanups, std::sync::atomic::Ordering::Relaxed);
     if cleanup.cleanups > 0 {
         tracing::info!(
             node = name,

@@ -1,14 +1,10 @@
 //! `mti-fault-client`: a client process for the fault tests. It subscribes to `raw` and
-//! `filtered` of `imu0` and writes one line per sample it receives, as the client library
-//! reported it, so a test can check the accounting of a client that may be killed at any
-//! moment (each line is flushed before the next receive):
-//!
-//! ```text
-//! ready <monotonic ns after both subscriptions exist>
-//! s <r|f> <session> <seq> <missed_before> <new_session 0|1> <stamp_ns> <origin_publish_ns> <recv_ns>
-//! stats <r|f> <received> <missed> <sessions> <backwards>      (every 100 samples and at exit)
-//! stall <start|end> <monotonic ns> <held samples>
-//! ```
+//! `filtered` of `imu0` and writes one typed record per sample it receives, as the client
+//! library reported it, to the file given by `--records` (JSON lines of
+//! [`mti_tests::fault_client::FaultRecord`]: `ready` once both subscriptions exist, `sample`,
+//! `stats` every 100 samples and at exit, `stall` start and end, `end`), so a test can check
+//! the accounting of a client that may be killed at any moment (each line is flushed before
+//! the next receive).
 //!
 //! `--stall-after-ms A --stall-for-ms B`: A ms after the first sample, take up to `--hold N`
 //! samples of each topic and keep them borrowed, then read nothing for B ms; then release them
@@ -17,7 +13,9 @@
 use anyhow::{Context, Result, bail};
 use mti_client::{Client, ImuSample, Received, Subscription, wait_any};
 use mti_config::{ClientConfig, ConfigFile, TransportConfig};
+use mti_schemas::names::Topic;
 use mti_schemas::time::monotonic_ns;
+use mti_tests::fault_client::{FaultRecord, StallPhase, to_line};
 use std::io::Write;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -25,6 +23,7 @@ use std::time::{Duration, Instant};
 #[derive(Default)]
 struct Args {
     config: Option<std::path::PathBuf>,
+    records: Option<std::path::PathBuf>,
     stall_after_ms: Option<u64>,
     stall_for_ms: u64,
     hold: usize,
@@ -38,6 +37,7 @@ fn parse() -> Result<Args> {
         let mut v = || it.next().with_context(|| format!("{k} needs a value"));
         match k.as_str() {
             "--config" => a.config = Some(v()?.into()),
+            "--records" => a.records = Some(v()?.into()),
             "--stall-after-ms" => a.stall_after_ms = Some(v()?.parse()?),
             "--stall-for-ms" => a.stall_for_ms = v()?.parse()?,
             "--hold" => a.hold = v()?.parse()?,
@@ -48,29 +48,39 @@ fn parse() -> Result<Args> {
     Ok(a)
 }
 
-fn line<T: ImuSample>(out: &mut impl Write, tag: char, s: &Received<T>) -> Result<()> {
-    writeln!(
-        out,
-        "s {tag} {} {} {} {} {} {} {}",
-        s.session(),
-        s.seq(),
-        s.missed_before,
-        u8::from(s.new_session),
-        s.stamp_ns(),
-        s.origin_publish_ns(),
-        monotonic_ns()
-    )?;
+fn record(out: &mut impl Write, r: &FaultRecord) -> Result<()> {
+    writeln!(out, "{}", to_line(r)?)?;
     Ok(())
 }
 
-fn stats<T: ImuSample>(out: &mut impl Write, tag: char, sub: &Subscription<T>) -> Result<()> {
-    let st = sub.stats();
-    writeln!(
+fn line<T: ImuSample>(out: &mut impl Write, topic: Topic, s: &Received<T>) -> Result<()> {
+    record(
         out,
-        "stats {tag} {} {} {} {}",
-        st.received, st.missed, st.sessions, st.backwards
-    )?;
-    Ok(())
+        &FaultRecord::Sample {
+            topic,
+            session: s.session(),
+            seq: s.seq(),
+            missed_before: s.missed_before,
+            new_session: s.new_session,
+            stamp_ns: s.stamp_ns(),
+            origin_publish_ns: s.origin_publish_ns(),
+            recv_ns: monotonic_ns(),
+        },
+    )
+}
+
+fn stats<T: ImuSample>(out: &mut impl Write, topic: Topic, sub: &Subscription<T>) -> Result<()> {
+    let st = sub.stats();
+    record(
+        out,
+        &FaultRecord::Stats {
+            topic,
+            received: st.received,
+            missed: st.missed,
+            sessions: st.sessions,
+            backwards: st.backwards,
+        },
+    )
 }
 
 static STOP: AtomicBool = AtomicBool::new(false);
@@ -82,7 +92,7 @@ extern "C" fn on_signal(_: libc::c_int) {
 /// Takes up to `n` samples, waiting for them up to `limit` in all.
 fn take<T: ImuSample>(
     sub: &mut Subscription<T>,
-    tag: char,
+    topic: Topic,
     n: usize,
     limit: Duration,
     out: &mut impl Write,
@@ -95,7 +105,7 @@ fn take<T: ImuSample>(
             break;
         }
         if let Some(s) = sub.recv_timeout(left)? {
-            line(out, tag, &s)?;
+            line(out, topic, &s)?;
             held.push(s);
         }
     }
@@ -105,16 +115,16 @@ fn take<T: ImuSample>(
 /// Receives what is queued, logging each sample and the stats every 100.
 fn drain<T: ImuSample>(
     sub: &mut Subscription<T>,
-    tag: char,
+    topic: Topic,
     count: &mut u64,
     out: &mut impl Write,
 ) -> Result<()> {
     while let Some(s) = sub.try_recv()? {
-        line(out, tag, &s)?;
+        line(out, topic, &s)?;
         drop(s);
         *count += 1;
         if count.is_multiple_of(100) {
-            stats(out, tag, sub)?;
+            stats(out, topic, sub)?;
         }
     }
     Ok(())
@@ -135,8 +145,11 @@ fn main() -> Result<()> {
     let client = Client::with_config("imu0", &transport, &config)?;
     let mut raw = client.subscribe_raw()?;
     let mut filtered = client.subscribe_filtered()?;
-    let mut out = std::io::stdout().lock();
-    writeln!(out, "ready {}", monotonic_ns())?;
+    let path = args.records.context("--records FILE is required")?;
+    let file = std::fs::File::create(&path)
+        .with_context(|| format!("creating the records file {}", path.display()))?;
+    let mut out = std::io::BufWriter::new(file);
+    record(&mut out, &FaultRecord::Ready { ns: monotonic_ns() })?;
     out.flush()?;
     let started = Instant::now();
     let mut first_sample: Option<Instant> = None;
@@ -154,10 +167,18 @@ fn main() -> Result<()> {
             // Hold as many samples of each topic as we may borrow (each logged as received
             // when taken), then read nothing.
             let limit = Duration::from_secs(1);
-            let held_raw = take(&mut raw, 'r', args.hold, limit, &mut out)?;
-            let held_filtered = take(&mut filtered, 'f', args.hold, limit, &mut out)?;
+            let held_raw = take(&mut raw, Topic::Raw, args.hold, limit, &mut out)?;
+            let held_filtered = take(&mut filtered, Topic::Filtered, args.hold, limit, &mut out)?;
             let held = held_raw.len() + held_filtered.len();
-            writeln!(out, "stall start {} {held}", monotonic_ns())?;
+            let held = held as u64;
+            record(
+                &mut out,
+                &FaultRecord::Stall {
+                    phase: StallPhase::Start,
+                    ns: monotonic_ns(),
+                    held,
+                },
+            )?;
             out.flush()?;
             let until = Instant::now() + Duration::from_millis(args.stall_for_ms);
             while Instant::now() < until && !stop.load(Ordering::Relaxed) {
@@ -165,10 +186,17 @@ fn main() -> Result<()> {
             }
             drop(held_raw);
             drop(held_filtered);
-            writeln!(out, "stall end {} {held}", monotonic_ns())?;
+            record(
+                &mut out,
+                &FaultRecord::Stall {
+                    phase: StallPhase::End,
+                    ns: monotonic_ns(),
+                    held,
+                },
+            )?;
         }
-        drain(&mut raw, 'r', &mut n_raw, &mut out)?;
-        drain(&mut filtered, 'f', &mut n_filtered, &mut out)?;
+        drain(&mut raw, Topic::Raw, &mut n_raw, &mut out)?;
+        drain(&mut filtered, Topic::Filtered, &mut n_filtered, &mut out)?;
         if first_sample.is_none() && n_raw + n_filtered > 0 {
             first_sample = Some(Instant::now());
         }
@@ -176,11 +204,11 @@ fn main() -> Result<()> {
         wait_any(&[&raw, &filtered], Duration::from_millis(50))?;
     }
     // What is still queued was published before the stop: take it too.
-    drain(&mut raw, 'r', &mut n_raw, &mut out)?;
-    drain(&mut filtered, 'f', &mut n_filtered, &mut out)?;
-    stats(&mut out, 'r', &raw)?;
-    stats(&mut out, 'f', &filtered)?;
-    writeln!(out, "end {}", monotonic_ns())?;
+    drain(&mut raw, Topic::Raw, &mut n_raw, &mut out)?;
+    drain(&mut filtered, Topic::Filtered, &mut n_filtered, &mut out)?;
+    stats(&mut out, Topic::Raw, &raw)?;
+    stats(&mut out, Topic::Filtered, &filtered)?;
+    record(&mut out, &FaultRecord::End { ns: monotonic_ns() })?;
     out.flush()?;
     Ok(())
 }
