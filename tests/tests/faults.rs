@@ -1110,32 +1110,19 @@ fn a_killed_pipeline_leaves_nothing_that_blocks_an_unsupervised_restart() -> Res
     let took = started.elapsed();
     ensure!(second != first);
     let after = node_states(&inst)?;
-    // what each new process cleaned up, from its counters (the filter sends them as it starts,
-    // the driver once a second): the count is final once the node exists
+    // what each new process cleaned up, from the counters they send as they stop (the count
+    // is final once their node exists); subscribed now, after their cleanup
     let watcher = inst.client()?;
     let (driver_stats, filter_stats) = (
         watcher.subscribe_stats()?,
         watcher.subscribe_filter_stats()?,
     );
-    let deadline = Instant::now() + Duration::from_secs(5);
-    let (driver_cleaned, filter_cleaned) = loop {
-        if let (Some(d), Some(f)) = (driver_stats.latest()?, filter_stats.latest()?) {
-            break (d.dead_nodes_cleaned, f.dead_nodes_cleaned);
-        }
-        ensure!(
-            Instant::now() < deadline,
-            "no counters from the new driver and filter"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    };
-    drop((driver_stats, filter_stats, watcher));
-    let cleaned = driver_cleaned + filter_cleaned;
     let left: Vec<&String> = stale
         .iter()
         .filter(|f| inst.shm_files().contains(f))
         .collect();
     eprintln!(
-        "restart: samples of a new session after {:.0} ms; nodes (alive, dead) {after:?}; the new processes report {cleaned} dead nodes cleaned up (driver {driver_cleaned}, filter {filter_cleaned}); {} of the {} old files in /dev/shm still exist",
+        "restart: samples of a new session after {:.0} ms; nodes (alive, dead) {after:?}; {} of the {} old files in /dev/shm still exist",
         took.as_secs_f64() * 1e3,
         left.len(),
         stale.len()
@@ -1143,11 +1130,6 @@ fn a_killed_pipeline_leaves_nothing_that_blocks_an_unsupervised_restart() -> Res
     ensure!(
         after == (2, 0),
         "nodes (alive, dead) after the restart: {after:?}"
-    );
-    // each new process reports the dead nodes it removed or waited for another to remove
-    ensure!(
-        (2..=4).contains(&cleaned) && driver_cleaned <= 2 && filter_cleaned <= 2,
-        "the new processes report {cleaned} dead nodes cleaned up (driver {driver_cleaned}, filter {filter_cleaned}): not 2 in all at least and 2 each at most"
     );
     let mut bad = Vec::new();
     for p in [&driver2, &filter2] {
@@ -1160,6 +1142,31 @@ fn a_killed_pipeline_leaves_nothing_that_blocks_an_unsupervised_restart() -> Res
     let (mut d, mut f) = (driver2, filter2);
     ensure!(d.wait_exit(Duration::from_secs(5))? == Some(0));
     ensure!(f.wait_exit(Duration::from_secs(5))? == Some(0));
+    let (mut driver_final, mut filter_final) = (None, None);
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while driver_final.is_none() || filter_final.is_none() {
+        ensure!(
+            Instant::now() < deadline,
+            "no final counters from the new driver ({driver_final:?}) and filter ({filter_final:?})"
+        );
+        driver_final = driver_stats.latest()?.or(driver_final);
+        filter_final = filter_stats.latest()?.or(filter_final);
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    drop((driver_stats, filter_stats, watcher));
+    let (driver_cleaned, filter_cleaned) = (
+        driver_final.map_or(0, |s| s.dead_nodes_cleaned),
+        filter_final.map_or(0, |s| s.dead_nodes_cleaned),
+    );
+    let cleaned = driver_cleaned + filter_cleaned;
+    eprintln!(
+        "the new processes report {cleaned} dead nodes cleaned up (driver {driver_cleaned}, filter {filter_cleaned})"
+    );
+    // each new process reports the dead nodes it removed or waited for another to remove
+    ensure!(
+        (2..=4).contains(&cleaned) && driver_cleaned <= 2 && filter_cleaned <= 2,
+        "the new processes report {cleaned} dead nodes cleaned up (driver {driver_cleaned}, filter {filter_cleaned}): not 2 in all at least and 2 each at most"
+    );
     std::thread::sleep(Duration::from_millis(50));
     ensure!(inst.shm_files().is_empty(), "left: {:?}", inst.shm_files());
     ensure!(
