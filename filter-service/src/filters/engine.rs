@@ -3,7 +3,7 @@
 //! (`docs/msharkf.md` §One step, §Robustness). The algorithms differ only in [`Mode`].
 
 use super::axis::{Axis, Predict};
-use super::learn::{BankConsts, Learner, SpectralConsts, q_over_r};
+use super::learn::{BankConsts, BankScores, Learner, SpectralConsts, q_over_r};
 use super::params::TriadResolved;
 use super::{BuildError, StepInput, StepOutput};
 use crate::config::{FilterConfig, InitialState, NoiseEstimator, QEstimator, Statistic};
@@ -90,7 +90,7 @@ pub(crate) struct Core {
 
 impl Core {
     /// Validates `config` and resolves its parameters at `rate_hz`.
-    pub fn new(config: &FilterConfig, rate_hz: f64, mode: Mode) -> Result<Core, BuildError> {
+    pub(crate) fn new(config: &FilterConfig, rate_hz: f64, mode: Mode) -> Result<Core, BuildError> {
         if !(rate_hz.is_finite() && rate_hz > 0.0) {
             return Err(BuildError::Rate(rate_hz));
         }
@@ -129,12 +129,12 @@ impl Core {
     }
 
     /// The resolved parameters of gyr (0) and acc (1).
-    pub fn params(&self) -> &[TriadResolved; 2] {
+    pub(crate) fn params(&self) -> &[TriadResolved; 2] {
         &self.params
     }
 
     /// A snapshot of axis `i` (0–2 gyr x, y, z; 3–5 acc x, y, z), `None` past 5.
-    pub fn axis_state(&self, i: usize) -> Option<AxisSnapshot> {
+    pub(crate) fn axis_state(&self, i: usize) -> Option<AxisSnapshot> {
         let a = self.axes.get(i)?;
         Some(AxisSnapshot {
             x: a.x,
@@ -153,7 +153,7 @@ impl Core {
     }
 
     /// Re-initialises every axis from a first measurement and writes its output.
-    pub fn init(&mut self, gyr: &[f64; 3], acc: &[f64; 3], out: &mut StepOutput) {
+    pub(crate) fn init(&mut self, gyr: &[f64; 3], acc: &[f64; 3], out: &mut StepOutput) {
         out.flags = 0;
         self.t2_mean = [1.0; 6];
         for (t, z) in [gyr, acc].into_iter().enumerate() {
@@ -175,7 +175,7 @@ impl Core {
     /// One step (steps 1–6 on all six axes, with the robustness rules). Each stage runs over
     /// the six axes before the next starts, so that their independent dependency chains
     /// (two divisions each) overlap in the processor.
-    pub fn step(&mut self, input: &StepInput, out: &mut StepOutput) {
+    pub(crate) fn step(&mut self, input: &StepInput, out: &mut StepOutput) {
         let mut flags = if input.missed > 0 { fl::GAP } else { 0 };
         let n = input.missed.saturating_add(1);
         let mut dt = input.dt_s / f64::from(n);
@@ -299,6 +299,8 @@ impl Core {
             }
         }
         // Step 5, msharkf: R̂ from the differences of the measurement, Q̂_aa from the bank.
+        let mut scores = [BankScores::NONE; 6];
+        let mut banked = [false; 6];
         for i in 0..6 {
             let t = i / 3;
             if !(self.learn_r[t] || self.learn_q[t]) {
@@ -322,10 +324,19 @@ impl Core {
             // already followed) does not score the smoothers: one spike would otherwise make
             // every smoother but the raw one look bad for a whole window
             if self.learn_q[t] && within_c1[i] {
-                let gain = l.bank(z[i], ax.r, &self.bank[t]);
+                scores[i] = l.score(z[i], ax.r, &self.bank[t]);
+                banked[i] = true;
+            }
+        }
+        // the six choices after the six scorings: independent chains that overlap
+        for i in 0..6 {
+            if banked[i] {
+                let p = &params[i / 3];
+                let ax = &mut axes[i];
+                let gain = self.learn[i].choose(&scores[i]);
                 let q = ax.r * q_over_r(gain);
-                // max also maps a NaN to the bound
-                ax.q[0] = q.max(p.q_a);
+                // also maps a NaN to the bound
+                ax.q[0] = if q > p.q_a { q } else { p.q_a };
             }
         }
         // Step 6.
