@@ -16,7 +16,7 @@ use std::time::Duration;
 
 /// What the bare zenoh subscriber writes (`mti_bridge::bench::ZenohRun`).
 #[derive(Debug, Default, Deserialize)]
-pub struct ZenohRun {
+pub(super) struct ZenohRun {
     /// Publish → reception, ns.
     pub latency_ns: Vec<u64>,
     /// Samples received.
@@ -39,7 +39,7 @@ struct Side {
 
 /// The bridge run and its baseline.
 #[derive(Debug, Default)]
-pub struct BridgeRun {
+pub(super) struct BridgeRun {
     /// Driver publish → far consumer, ns.
     pub far_e2e: Vec<u64>,
     /// Far reception − local reception of the same sample, ns.
@@ -99,7 +99,7 @@ fn consume(transport: TransportConfig, count: u64) -> Result<Side> {
 }
 
 /// Runs both at `rate` Hz for `count` samples each.
-pub fn run(rate: f64, count: u64) -> Result<BridgeRun> {
+pub(super) fn run(rate: f64, count: u64) -> Result<BridgeRun> {
     let (pa, pb, pz) = (free_port()?, free_port()?, free_port()?);
     let mut near = Instance::new(&peer("export", pa, pb))?;
     let mut far = Instance::new(&peer("import", pb, pa))?;

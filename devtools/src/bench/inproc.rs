@@ -14,14 +14,14 @@ use std::time::Instant;
 
 /// A small deterministic generator of standard normal numbers (xorshift64* + Box–Muller),
 /// so the bench needs no random-number crate.
-pub struct Normal {
+pub(super) struct Normal {
     state: u64,
     spare: Option<f64>,
 }
 
 impl Normal {
     /// Seeded (any seed; 0 is replaced).
-    pub fn new(seed: u64) -> Self {
+    pub(super) fn new(seed: u64) -> Self {
         Self {
             state: seed.max(1),
             spare: None,
@@ -37,7 +37,7 @@ impl Normal {
     }
 
     /// The next N(0, 1) value.
-    pub fn sample(&mut self) -> f64 {
+    pub(super) fn sample(&mut self) -> f64 {
         if let Some(s) = self.spare.take() {
             return s;
         }
@@ -61,7 +61,7 @@ fn best(runs: usize, mut f: impl FnMut() -> u64) -> f64 {
 }
 
 /// ns per 6-axis update of each algorithm, and of the fixed-gain baseline.
-pub struct FilterCost {
+pub(super) struct FilterCost {
     /// (algorithm, ns per update).
     pub algorithms: Vec<(Algorithm, f64)>,
     /// The baseline: y ← y + k (z − y) on six axes, ns per update.
@@ -69,7 +69,7 @@ pub struct FilterCost {
 }
 
 /// Filter update cost over `samples` synthetic 100 Hz samples at rest with noise.
-pub fn filter_cost(samples: usize, runs: usize) -> Result<FilterCost> {
+pub(super) fn filter_cost(samples: usize, runs: usize) -> Result<FilterCost> {
     let c = FilterConfig::default();
     let (sg, sa) = (c.gyr.noise_density * 10.0, c.acc.noise_density * 10.0);
     let mut n = Normal::new(7);
@@ -131,7 +131,7 @@ pub fn filter_cost(samples: usize, runs: usize) -> Result<FilterCost> {
 
 /// Xbus decode throughput (the driver's path: framing + `MtData2::decode_into`) and a memcpy
 /// of the same bytes, MB/s.
-pub fn decode_mbps(frames: usize, runs: usize) -> Result<(f64, f64)> {
+pub(super) fn decode_mbps(frames: usize, runs: usize) -> Result<(f64, f64)> {
     let buf = mti_driver::xbus::typical::typical_stream(frames)?;
     const CHUNK: usize = 4096;
     let mut reused = MtData2::default();
@@ -168,7 +168,7 @@ pub fn decode_mbps(frames: usize, runs: usize) -> Result<(f64, f64)> {
 /// walk), s: the curve (`oadev`, 10 taus per decade), the full analysis (`analyse_axis`:
 /// curve, confidence intervals, noise terms), and the baseline (`oadev_naive`, the O(N·m)
 /// definition, at the same taus up to m = 10).
-pub struct AllanTimes {
+pub(super) struct AllanTimes {
     /// `oadev` of six axes, s.
     pub curve_s: f64,
     /// `analyse_axis` of six axes, s.
@@ -178,7 +178,7 @@ pub struct AllanTimes {
 }
 
 /// Times the Allan analysis (best of `runs`).
-pub fn allan(samples: usize, runs: usize) -> Result<AllanTimes> {
+pub(super) fn allan(samples: usize, runs: usize) -> Result<AllanTimes> {
     let fs: f64 = 100.0;
     let mut n = Normal::new(11);
     let axes: Vec<Vec<f64>> = (0..6)

@@ -13,7 +13,7 @@ static COUNTER: AtomicU32 = AtomicU32::new(0);
 
 /// One isolated instance: a temporary folder holding the config file, iceoryx2's root path
 /// and the processes' logs.
-pub struct Instance {
+pub(crate) struct Instance {
     /// The instance's `[transport]`.
     pub transport: TransportConfig,
     /// The config file (`[transport]` plus the extra TOML given).
@@ -25,7 +25,7 @@ pub struct Instance {
 impl Instance {
     /// A fresh instance under the system's temporary folder; `extra_toml` is appended to its
     /// config file.
-    pub fn new(extra_toml: &str) -> Result<Self> {
+    pub(crate) fn new(extra_toml: &str) -> Result<Self> {
         let n = COUNTER.fetch_add(1, Ordering::Relaxed);
         let pid = std::process::id();
         let dir = std::env::temp_dir().join(format!("mti-bench-{pid}-{n}"));
@@ -52,13 +52,13 @@ impl Instance {
     }
 
     /// The instance's folder.
-    pub fn dir(&self) -> &Path {
+    pub(crate) fn dir(&self) -> &Path {
         &self.dir
     }
 
     /// Starts `program` with `--config <this instance>` followed by `args`; its output goes
     /// to a log file in the instance's folder. Returns its index for [`Self::proc`].
-    pub fn spawn(&mut self, program: &Path, args: &[&str]) -> Result<usize> {
+    pub(crate) fn spawn(&mut self, program: &Path, args: &[&str]) -> Result<usize> {
         let name = program
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
@@ -84,7 +84,7 @@ impl Instance {
     }
 
     /// A child started by [`Self::spawn`].
-    pub fn proc(&mut self, index: usize) -> &mut Proc {
+    pub(crate) fn proc(&mut self, index: usize) -> &mut Proc {
         &mut self.children[index]
     }
 }
@@ -115,7 +115,7 @@ impl Drop for Instance {
 }
 
 /// A child process of a benchmark phase.
-pub struct Proc {
+pub(crate) struct Proc {
     child: Option<Child>,
     log: PathBuf,
     name: String,
@@ -123,13 +123,13 @@ pub struct Proc {
 
 impl Proc {
     /// Its pid (0 once reaped).
-    pub fn pid(&self) -> u32 {
+    pub(crate) fn pid(&self) -> u32 {
         self.child.as_ref().map_or(0, |c| c.id())
     }
 
     /// Waits up to `timeout` for it to exit by itself; an error names the process, its exit
     /// status and the end of its log if it failed or did not exit.
-    pub fn wait_success(&mut self, timeout: Duration) -> Result<()> {
+    pub(crate) fn wait_success(&mut self, timeout: Duration) -> Result<()> {
         let deadline = Instant::now() + timeout;
         let Some(child) = self.child.as_mut() else {
             return Ok(());
@@ -154,7 +154,7 @@ impl Proc {
     }
 
     /// Fails if the process has exited with a failure (a clean exit is fine).
-    pub fn ensure_running(&mut self) -> Result<()> {
+    pub(crate) fn ensure_running(&mut self) -> Result<()> {
         if let Some(child) = self.child.as_mut()
             && let Some(status) = child.try_wait()?
         {
@@ -167,14 +167,14 @@ impl Proc {
     }
 
     /// The last lines of its log.
-    pub fn log_tail(&self) -> String {
+    pub(crate) fn log_tail(&self) -> String {
         let text = std::fs::read_to_string(&self.log).unwrap_or_default();
         let lines: Vec<&str> = text.lines().collect();
         lines[lines.len().saturating_sub(8)..].join("\n")
     }
 
     /// SIGTERM, a second to exit cleanly, then SIGKILL.
-    pub fn stop(&mut self) {
+    pub(crate) fn stop(&mut self) {
         let Some(mut child) = self.child.take() else {
             return;
         };
@@ -195,7 +195,7 @@ impl Proc {
 }
 
 /// A binary beside the running `mti-dev`.
-pub fn sibling(name: &str) -> Result<PathBuf> {
+pub(crate) fn sibling(name: &str) -> Result<PathBuf> {
     let exe = std::env::current_exe().context("locating the mti-dev executable")?;
     let dir = exe.parent().unwrap_or(Path::new("."));
     let path = dir.join(name);
@@ -210,7 +210,7 @@ pub fn sibling(name: &str) -> Result<PathBuf> {
 
 /// CPU time a process has used, ns: the sum of `/proc/<pid>/task/*/schedstat` (ns precision);
 /// `utime + stime` of `/proc/<pid>/stat` (tick precision) where schedstat is missing.
-pub fn cpu_ns(pid: u32) -> Result<u64> {
+pub(crate) fn cpu_ns(pid: u32) -> Result<u64> {
     let mut total = 0u64;
     let mut found = false;
     if let Ok(rd) = std::fs::read_dir(format!("/proc/{pid}/task")) {
@@ -249,7 +249,7 @@ pub fn cpu_ns(pid: u32) -> Result<u64> {
 }
 
 /// Resident memory of a process, MiB (`VmRSS` of `/proc/<pid>/status`).
-pub fn rss_mib(pid: u32) -> Result<f64> {
+pub(crate) fn rss_mib(pid: u32) -> Result<f64> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status"))
         .with_context(|| format!("reading /proc/{pid}/status"))?;
     let kib = status
@@ -262,7 +262,7 @@ pub fn rss_mib(pid: u32) -> Result<f64> {
 }
 
 /// The CPUs this process may run on.
-pub fn allowed_cpus() -> Vec<usize> {
+pub(crate) fn allowed_cpus() -> Vec<usize> {
     // SAFETY: a zeroed cpu_set_t is a valid empty set; sched_getaffinity fills it.
     unsafe {
         let mut set: libc::cpu_set_t = std::mem::zeroed();
@@ -276,7 +276,7 @@ pub fn allowed_cpus() -> Vec<usize> {
 }
 
 /// Restricts process `pid` (0: this process' calling thread) to `cpus`.
-pub fn pin(pid: u32, cpus: &[usize]) -> Result<()> {
+pub(crate) fn pin(pid: u32, cpus: &[usize]) -> Result<()> {
     // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET stays within CPU_SETSIZE;
     // sched_setaffinity only reads it.
     let rc = unsafe {

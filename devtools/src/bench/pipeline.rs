@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 
 /// The three pipelines.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Kind {
+pub(super) enum Kind {
     /// mti-driver → mti-filter → mti-client.
     Mti,
     /// Bare iceoryx2: publisher → relay → subscriber.
@@ -29,7 +29,7 @@ pub enum Kind {
 
 /// How the relay and the receiver wait.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Wake {
+pub(super) enum Wake {
     /// Sleep on the event (or a blocking `recv`).
     Event,
     /// Spin.
@@ -39,7 +39,7 @@ pub enum Wake {
 /// Per-sample times of a latency run, ns: end to end, first hop (publish → relay's publish),
 /// second hop (relay's publish → receive).
 #[derive(Debug, Default)]
-pub struct Latency {
+pub(super) struct Latency {
     /// End to end.
     pub e2e: Vec<u64>,
     /// Publisher → relay's publish (for mti: driver publish → filter publish, filtering
@@ -55,7 +55,7 @@ pub struct Latency {
 
 /// p50, p99, p99.9 and max of a set of times.
 #[derive(Debug, Clone, Copy)]
-pub struct Pct {
+pub(super) struct Pct {
     /// Median.
     pub p50: f64,
     /// 99th percentile.
@@ -67,7 +67,7 @@ pub struct Pct {
 }
 
 /// The percentiles of `v` (sorted in place); zeros if empty.
-pub fn pct(v: &mut [u64]) -> Pct {
+pub(super) fn pct(v: &mut [u64]) -> Pct {
     if v.is_empty() {
         return Pct {
             p50: 0.0,
@@ -228,7 +228,7 @@ fn wait_publisher<T: std::fmt::Debug + ZeroCopySend + 'static>(
 }
 
 /// End-to-end latency of `count` samples (the first `warm` not kept) at `rate` Hz.
-pub fn latency(kind: Kind, wake: Wake, rate: f64, count: u64, warm: u64) -> Result<Latency> {
+pub(super) fn latency(kind: Kind, wake: Wake, rate: f64, count: u64, warm: u64) -> Result<Latency> {
     match kind {
         Kind::Mti => mti_latency(wake, rate, count, warm),
         Kind::Iox => iox_latency(wake, rate, count, warm),
@@ -492,7 +492,7 @@ fn uds_latency(wake: Wake, rate: f64, count: u64, warm: u64) -> Result<Latency> 
 
 /// CPU (% of one core) and resident memory (MiB) of the publisher and the relay.
 #[derive(Debug, Clone, Copy)]
-pub struct Cpu {
+pub(super) struct Cpu {
     /// Publisher (driver) CPU, %.
     pub pub_pct: f64,
     /// Relay (filter) CPU, %.
@@ -507,7 +507,7 @@ pub struct Cpu {
 
 /// CPU and memory of the publisher and relay of `kind` (event-driven) at `rate` Hz over a
 /// `window`, after a second of settling; this process receives meanwhile.
-pub fn cpu(kind: Kind, rate: f64, window: Duration) -> Result<Cpu> {
+pub(super) fn cpu(kind: Kind, rate: f64, window: Duration) -> Result<Cpu> {
     let settle = Duration::from_secs(1);
     let rate_s = rate.to_string();
     match kind {
@@ -587,7 +587,7 @@ fn measure(
 
 /// One replay run: how many arrived, and when.
 #[derive(Debug, Clone, Copy)]
-pub struct Replay {
+pub(super) struct Replay {
     /// Samples received.
     pub received: u64,
     /// Samples the subscription knows it missed (mti only).
@@ -599,7 +599,7 @@ pub struct Replay {
 }
 
 /// Writes a simulator recording of `seconds` at 100 Hz into `inst`'s folder.
-pub fn make_recording(inst: &mut Instance, seconds: u64) -> Result<std::path::PathBuf> {
+pub(super) fn make_recording(inst: &mut Instance, seconds: u64) -> Result<std::path::PathBuf> {
     let path = inst.dir().join("sim-100hz.mcap");
     let (p, d) = (path.display().to_string(), seconds.to_string());
     let child = inst.spawn(
@@ -623,7 +623,7 @@ pub fn make_recording(inst: &mut Instance, seconds: u64) -> Result<std::path::Pa
 
 /// Replays `expected` samples at full speed through the pipeline `kind` (the mti pipeline
 /// from the recording `file`), lossless, and times the arrivals.
-pub fn replay(kind: Kind, file: &std::path::Path, expected: u64) -> Result<Replay> {
+pub(super) fn replay(kind: Kind, file: &std::path::Path, expected: u64) -> Result<Replay> {
     let timeout = Duration::from_secs(120);
     match kind {
         Kind::Mti => {

@@ -32,7 +32,7 @@ const LONG_PAUSE_P: f64 = 0.03;
 
 /// One topic's counts in one driver session, as one consumer saw them.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
-pub struct SessionTally {
+pub(super) struct SessionTally {
     /// Driver session.
     pub session: u64,
     /// Samples received (counted here, one per sample handed over).
@@ -45,7 +45,7 @@ pub struct SessionTally {
 
 /// One topic as one consumer saw it.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
-pub struct TopicTally {
+pub(super) struct TopicTally {
     /// Per driver session, in the order they appeared.
     pub sessions: Vec<SessionTally>,
     /// The client's own totals (`Subscription::stats`): received.
@@ -79,24 +79,24 @@ impl TopicTally {
     }
 
     /// Samples received over all sessions.
-    pub fn received(&self) -> u64 {
+    pub(super) fn received(&self) -> u64 {
         self.sessions.iter().map(|s| s.received).sum()
     }
 
     /// Samples reported missed over all sessions.
-    pub fn missed(&self) -> u64 {
+    pub(super) fn missed(&self) -> u64 {
         self.sessions.iter().map(|s| s.missed).sum()
     }
 
     /// The tally of `session`.
-    pub fn session(&self, session: u64) -> Option<&SessionTally> {
+    pub(super) fn session(&self, session: u64) -> Option<&SessionTally> {
         self.sessions.iter().find(|s| s.session == session)
     }
 }
 
 /// Everything the consumers counted, behind one lock.
 #[derive(Debug)]
-pub struct Tallies {
+pub(super) struct Tallies {
     /// Fast consumer, `raw`.
     pub fast_raw: TopicTally,
     /// Fast consumer, `filtered`.
@@ -118,7 +118,7 @@ pub struct Tallies {
 }
 
 /// The consumer threads and what they share.
-pub struct Consumers {
+pub(super) struct Consumers {
     tallies: Arc<Mutex<Tallies>>,
     finish: Arc<AtomicBool>,
     filtered_up: Arc<AtomicBool>,
@@ -133,7 +133,7 @@ impl Consumers {
     /// Starts the fast (`raw`, `filtered`; queue [`FAST_BUFFER`]) and slow (default queue)
     /// threads on `transport`; returns once every subscription exists. Published raw samples
     /// go to `ledger`.
-    pub fn start(
+    pub(super) fn start(
         device: &str,
         transport: &TransportConfig,
         seed: u64,
@@ -200,23 +200,23 @@ impl Consumers {
     }
 
     /// The counts (locked; keep briefly).
-    pub fn tallies(&self) -> MutexGuard<'_, Tallies> {
+    pub(super) fn tallies(&self) -> MutexGuard<'_, Tallies> {
         lock(&self.tallies)
     }
 
     /// Whether the filter's `filtered` publisher has been seen up.
-    pub fn filtered_up(&self) -> bool {
+    pub(super) fn filtered_up(&self) -> bool {
         self.filtered_up.load(Ordering::Relaxed)
     }
 
     /// Whether a consumer thread has ended (only at the end, or on an error).
-    pub fn any_ended(&self) -> bool {
+    pub(super) fn any_ended(&self) -> bool {
         self.threads.iter().any(|(_, t)| t.is_finished())
     }
 
     /// Lets the consumers read what is still queued (until nothing arrived for 400 ms) and
     /// waits for them; the first error of a thread is returned.
-    pub fn join(&mut self) -> Result<()> {
+    pub(super) fn join(&mut self) -> Result<()> {
         self.finish.store(true, Ordering::Relaxed);
         let mut result = Ok(());
         for (name, t) in self.threads.drain(..) {

@@ -9,7 +9,7 @@ use mti_transport::{FilterStatsSubscriber, StatsSubscriber};
 
 /// The counters of every start of one child: the last value each start sent.
 #[derive(Debug, Clone)]
-pub struct Starts<T> {
+pub(super) struct Starts<T> {
     /// The starts that ended (its last value; `None`: it sent none).
     ended: Vec<Option<T>>,
     /// The running start's last value.
@@ -30,7 +30,7 @@ impl<T> Default for Starts<T> {
 
 impl<T: Copy> Starts<T> {
     /// A start began.
-    pub fn started(&mut self) {
+    pub(super) fn started(&mut self) {
         if self.running {
             self.ended();
         }
@@ -38,12 +38,12 @@ impl<T: Copy> Starts<T> {
     }
 
     /// The running start sent `value`.
-    pub fn see(&mut self, value: T) {
+    pub(super) fn see(&mut self, value: T) {
         self.current = Some(value);
     }
 
     /// The running start ended (its process is gone: what it sent was read).
-    pub fn ended(&mut self) {
+    pub(super) fn ended(&mut self) {
         if self.running {
             self.ended.push(self.current.take());
             self.running = false;
@@ -51,7 +51,7 @@ impl<T: Copy> Starts<T> {
     }
 
     /// The last value of every start, oldest first (the running one last).
-    pub fn each(&self) -> impl Iterator<Item = Option<T>> + '_ {
+    pub(super) fn each(&self) -> impl Iterator<Item = Option<T>> + '_ {
         let current = self.running.then_some(self.current);
         self.ended.iter().copied().chain(current)
     }
@@ -59,7 +59,7 @@ impl<T: Copy> Starts<T> {
 
 /// The driver's serial counters, from `mti/<device>/stats`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
-pub struct DriverCounters {
+pub(super) struct DriverCounters {
     /// Frames missing by PacketCounter.
     pub lost_frames: u64,
     /// Frames whose checksum was wrong.
@@ -78,7 +78,7 @@ pub struct DriverCounters {
 
 impl DriverCounters {
     /// The counters of one start.
-    pub fn from_stats(s: &DriverStats) -> Self {
+    pub(super) fn from_stats(s: &DriverStats) -> Self {
         Self {
             lost_frames: s.lost_frames,
             bad_checksums: s.bad_checksums,
@@ -91,12 +91,12 @@ impl DriverCounters {
     }
 
     /// Frames the driver refused: bad checksums, bad headers, undecodable payloads.
-    pub fn bad_frames(&self) -> u64 {
+    pub(super) fn bad_frames(&self) -> u64 {
         self.bad_checksums + self.bad_headers + self.bad_mtdata2
     }
 
     /// The sum over several driver runs.
-    pub fn add(self, o: Self) -> Self {
+    pub(super) fn add(self, o: Self) -> Self {
         Self {
             lost_frames: self.lost_frames + o.lost_frames,
             bad_checksums: self.bad_checksums + o.bad_checksums,
@@ -110,7 +110,7 @@ impl DriverCounters {
 }
 
 /// The counters summed over the starts that sent any.
-pub fn driver_counters(starts: &Starts<DriverStats>) -> DriverCounters {
+pub(super) fn driver_counters(starts: &Starts<DriverStats>) -> DriverCounters {
     starts
         .each()
         .flatten()
@@ -125,7 +125,7 @@ pub fn driver_counters(starts: &Starts<DriverStats>) -> DriverCounters {
 }
 
 /// The sum over starts of `f` of the final counters; `None` if one start sent no final ones.
-pub fn final_sum<T: Copy>(
+pub(super) fn final_sum<T: Copy>(
     starts: &Starts<T>,
     stopped: fn(&T) -> bool,
     f: fn(&T) -> u64,
@@ -137,7 +137,7 @@ pub fn final_sum<T: Copy>(
 }
 
 /// The readers of both children's counters and what they read.
-pub struct Counters {
+pub(super) struct Counters {
     driver_sub: StatsSubscriber,
     filter_sub: FilterStatsSubscriber,
     /// The driver's, per start.
@@ -148,7 +148,7 @@ pub struct Counters {
 
 impl Counters {
     /// Subscribes to both services (before the children start, so nothing is missed).
-    pub fn subscribe(client: &Client) -> Result<Self> {
+    pub(super) fn subscribe(client: &Client) -> Result<Self> {
         Ok(Self {
             driver_sub: client.subscribe_stats()?,
             filter_sub: client.subscribe_filter_stats()?,
@@ -158,7 +158,7 @@ impl Counters {
     }
 
     /// Takes what arrived since the last call.
-    pub fn poll(&mut self) -> Result<()> {
+    pub(super) fn poll(&mut self) -> Result<()> {
         if let Some(s) = self.driver_sub.latest()? {
             self.driver.see(s);
         }

@@ -16,7 +16,7 @@ use serde::Serialize;
 use std::collections::{BTreeMap, VecDeque};
 
 /// How far (ns) past a sample's stamp the matching frame is searched for in the log.
-pub const MATCH_WINDOW_NS: u64 = 5_000_000_000;
+pub(super) const MATCH_WINDOW_NS: u64 = 5_000_000_000;
 /// At most this many log frames wait for a published sample; older ones are counted as
 /// [`Ledger::overflow`] (a driver that published nothing for minutes).
 const MAX_PENDING_LOG: usize = 2_000_000;
@@ -35,7 +35,7 @@ struct Sent {
 
 /// One sample the driver published, as the fast consumer received it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Published {
+pub(super) struct Published {
     /// Driver session.
     pub session: u64,
     /// `seq` within the session.
@@ -52,7 +52,7 @@ pub struct Published {
 
 /// A frame that was not published and that no fault explains.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-pub struct Unexplained {
+pub(super) struct Unexplained {
     /// Its PacketCounter (16 bits, as sent).
     pub pc: u16,
     /// Its SampleTimeFine (32 bits, as sent).
@@ -63,7 +63,7 @@ pub struct Unexplained {
 
 /// What the ledger has counted so far.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
-pub struct LedgerCounts {
+pub(super) struct LedgerCounts {
     /// Frames the emulator produced (log lines read).
     pub frames: u64,
     /// Frames per fault field that was set (true or above 0), whether the frame was lost or
@@ -112,7 +112,7 @@ pub struct LedgerCounts {
 
 /// Matches the emulator's log against the published samples as both arrive.
 #[derive(Debug, Default)]
-pub struct Ledger {
+pub(super) struct Ledger {
     fields: Vec<String>,
     log: VecDeque<Sent>,
     published: VecDeque<Published>,
@@ -149,18 +149,18 @@ enum Search {
 
 impl Ledger {
     /// An empty ledger.
-    pub fn new() -> Self {
+    pub(super) fn new() -> Self {
         Self::default()
     }
 
     /// Counts so far.
-    pub fn counts(&self) -> &LedgerCounts {
+    pub(super) fn counts(&self) -> &LedgerCounts {
         &self.counts
     }
 
     /// Takes bytes read from the log file (any split); complete lines are parsed. Lines that
     /// are not JSON objects are an error naming the line.
-    pub fn feed_bytes(&mut self, bytes: &[u8]) -> anyhow::Result<()> {
+    pub(super) fn feed_bytes(&mut self, bytes: &[u8]) -> anyhow::Result<()> {
         self.partial.push_str(&String::from_utf8_lossy(bytes));
         let text = std::mem::take(&mut self.partial);
         let complete = text.rfind('\n').map_or(0, |i| i + 1);
@@ -173,12 +173,12 @@ impl Ledger {
     }
 
     /// Frames and samples waiting to be matched.
-    pub fn pending(&self) -> (usize, usize) {
+    pub(super) fn pending(&self) -> (usize, usize) {
         (self.log.len(), self.published.len())
     }
 
     /// Takes one log line: a [`SentFrame`].
-    pub fn feed_line(&mut self, line: &str) -> anyhow::Result<()> {
+    pub(super) fn feed_line(&mut self, line: &str) -> anyhow::Result<()> {
         let frame: SentFrame = serde_json::from_str(line)
             .map_err(|e| anyhow::anyhow!("sent-frames log line {line:?}: {e}"))?;
         let (pc, stf, t_ns) = (frame.pc, frame.stf, frame.t_ns);
@@ -231,7 +231,7 @@ impl Ledger {
     }
 
     /// Takes one published sample.
-    pub fn feed_published(&mut self, p: Published) {
+    pub(super) fn feed_published(&mut self, p: Published) {
         self.published.push_back(p);
         let n = self.published.len() as u64;
         self.counts.max_waiting_published = self.counts.max_waiting_published.max(n);
@@ -239,7 +239,7 @@ impl Ledger {
 
     /// Matches what can be matched. With `last`, the log is complete: samples still
     /// unmatched have no frame, and the frames left are after the last sample.
-    pub fn step(&mut self, last: bool) {
+    pub(super) fn step(&mut self, last: bool) {
         while let Some(&p) = self.published.front() {
             match self.search(&p) {
                 Search::Found(k) => {

@@ -6,7 +6,7 @@ use serde::Serialize;
 
 /// One reading, MiB.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
-pub struct Mem {
+pub(super) struct Mem {
     /// `VmRSS`, MiB.
     pub rss: f64,
     /// `RssAnon`, MiB.
@@ -19,13 +19,13 @@ pub struct Mem {
 
 impl Mem {
     /// The reading of `pid`; `None` if it is gone or its status is unreadable.
-    pub fn of(pid: u32) -> Option<Self> {
+    pub(super) fn of(pid: u32) -> Option<Self> {
         let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
         Self::parse(&status)
     }
 
     /// Parses a `/proc/<pid>/status` text; `None` without `VmRSS`.
-    pub fn parse(status: &str) -> Option<Self> {
+    pub(super) fn parse(status: &str) -> Option<Self> {
         let kib = |key: &str| {
             status
                 .lines()

@@ -12,7 +12,7 @@ use std::fmt::Write as _;
 
 /// Received and reported-missed samples of one topic at one consumer.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
-pub struct Counts {
+pub(super) struct Counts {
     /// Samples received.
     pub received: u64,
     /// Samples the client reported missed.
@@ -30,7 +30,7 @@ impl From<&TopicTally> for Counts {
 
 /// Both topics at one consumer.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
-pub struct ConsumerCounts {
+pub(super) struct ConsumerCounts {
     /// `raw`.
     pub raw: Counts,
     /// `filtered`.
@@ -39,7 +39,7 @@ pub struct ConsumerCounts {
 
 /// Latency percentiles, µs.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
-pub struct Latency {
+pub(super) struct Latency {
     /// Samples measured.
     pub n: u64,
     /// Median, µs.
@@ -67,7 +67,7 @@ impl From<&Histogram<u64>> for Latency {
 
 /// Resident memory of the processes, MiB (`VmRSS`); absent while a process is not running.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
-pub struct Rss {
+pub(super) struct Rss {
     /// `mti-driver --source serial`.
     pub driver: Option<f64>,
     /// `mti-filter`.
@@ -80,7 +80,7 @@ pub struct Rss {
 
 /// Restarts of the supervised children.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
-pub struct Restarts {
+pub(super) struct Restarts {
     /// Driver restarts.
     pub driver: u64,
     /// Filter restarts.
@@ -89,7 +89,7 @@ pub struct Restarts {
 
 /// One line per `--interval`.
 #[derive(Debug, Clone, Serialize)]
-pub struct Interval {
+pub(super) struct Interval {
     /// Always `"interval"`.
     pub kind: &'static str,
     /// Seconds since the driver started.
@@ -129,7 +129,7 @@ pub struct Interval {
 
 impl Interval {
     /// The interval as one text line.
-    pub fn text(&self) -> String {
+    pub(super) fn text(&self) -> String {
         let mib = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{v:.1}"));
         format!(
             "{:>6.0} s  pub {:>8} ({:>6.1} Hz)  fast raw {}/{} filt {}/{}  slow raw {}/{} filt {}/{}  lost {} (unexpl {})  bad {}  unplugs {}  restarts {}/{}  lat p50 {:.0} p99 {:.0} max {:.0} µs  rss drv {} flt {} emu {} mti {} MiB",
@@ -163,7 +163,7 @@ impl Interval {
 
 /// One topic at one consumer checked against what was published, per driver session.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
-pub struct TopicCheck {
+pub(super) struct TopicCheck {
     /// Samples received.
     pub received: u64,
     /// Samples the client reported missed (per session, summed).
@@ -188,7 +188,7 @@ pub struct TopicCheck {
 
 impl TopicCheck {
     /// Checks `t` against `published(session)`.
-    pub fn new(t: &TopicTally, published: impl Fn(u64) -> u64) -> Self {
+    pub(super) fn new(t: &TopicTally, published: impl Fn(u64) -> u64) -> Self {
         let mut c = Self {
             received: t.received(),
             reported_missed: t.missed(),
@@ -216,7 +216,7 @@ impl TopicCheck {
 
 /// The four topic checks.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
-pub struct Checks {
+pub(super) struct Checks {
     /// Fast consumer, `raw`.
     pub fast_raw: TopicCheck,
     /// Fast consumer, `filtered`.
@@ -231,7 +231,7 @@ impl Checks {
     /// Every topic against what was published: `raw` per session against the fast consumer's
     /// `raw` (which must miss nothing; its own total is checked against the driver's counters),
     /// `filtered` against the fast consumer's `filtered`.
-    pub fn new(t: &Tallies) -> Self {
+    pub(super) fn new(t: &Tallies) -> Self {
         let raw = |s: u64| t.fast_raw.session(s).map_or(0, |x| x.received + x.missed);
         let filtered = |s: u64| {
             t.fast_filtered
@@ -249,7 +249,7 @@ impl Checks {
 
 /// One process's resident memory over the run.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
-pub struct RssGrowth {
+pub(super) struct RssGrowth {
     /// The process.
     pub process: String,
     /// At the end of the warm-up, MiB.
@@ -276,7 +276,7 @@ pub struct RssGrowth {
 
 /// Where the unexplained loss comes from.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
-pub struct Unexplained {
+pub(super) struct Unexplained {
     /// Frames lost within a driver session that no emulator fault explains.
     pub frames: u64,
     /// Published samples with no frame in the emulator's log.
@@ -295,7 +295,7 @@ pub struct Unexplained {
 
 impl Unexplained {
     /// The total.
-    pub fn total(&self) -> u64 {
+    pub(super) fn total(&self) -> u64 {
         self.frames
             + self.unmatched_published
             + self.counter_mismatch
@@ -307,7 +307,7 @@ impl Unexplained {
 
 /// The end of the run.
 #[derive(Debug, Clone, Serialize)]
-pub struct Summary {
+pub(super) struct Summary {
     /// Always `"summary"`.
     pub kind: &'static str,
     /// Seconds the driver ran.
@@ -367,7 +367,7 @@ pub struct Summary {
 
 impl Summary {
     /// The summary as text lines.
-    pub fn text(&self) -> String {
+    pub(super) fn text(&self) -> String {
         let opt = |v: Option<u64>| v.map_or("-".to_owned(), |v| v.to_string());
         let mut s = String::new();
         let l = &self.ledger;

@@ -14,7 +14,7 @@ const MAX_BACKOFF: Duration = Duration::from_secs(1);
 const HEALTHY_AFTER: Duration = Duration::from_secs(1);
 
 /// One supervised child.
-pub struct Supervised {
+pub(super) struct Supervised {
     /// Its name in reports.
     pub name: &'static str,
     program: PathBuf,
@@ -31,7 +31,7 @@ pub struct Supervised {
 
 impl Supervised {
     /// A child to run as `program args…` (not started yet).
-    pub fn new(name: &'static str, program: PathBuf, args: Vec<String>) -> Self {
+    pub(super) fn new(name: &'static str, program: PathBuf, args: Vec<String>) -> Self {
         let now = Instant::now();
         Self {
             name,
@@ -47,7 +47,7 @@ impl Supervised {
     }
 
     /// Starts it in `inst`.
-    pub fn start(&mut self, inst: &mut Instance) -> Result<()> {
+    pub(super) fn start(&mut self, inst: &mut Instance) -> Result<()> {
         let args: Vec<&str> = self.args.iter().map(String::as_str).collect();
         let index = inst.spawn(&self.program, &args)?;
         let file = self
@@ -64,7 +64,7 @@ impl Supervised {
     }
 
     /// Notices a death (scheduling the restart) and restarts when the backoff has passed.
-    pub fn check(&mut self, inst: &mut Instance) -> Result<()> {
+    pub(super) fn check(&mut self, inst: &mut Instance) -> Result<()> {
         if let Some(i) = self.index {
             let p = inst.proc(i);
             let why = p.ensure_running().err();
@@ -87,13 +87,13 @@ impl Supervised {
     }
 
     /// Its pid while it runs.
-    pub fn pid(&self, inst: &mut Instance) -> Option<u32> {
+    pub(super) fn pid(&self, inst: &mut Instance) -> Option<u32> {
         let i = self.index?;
         Some(inst.proc(i).pid()).filter(|&p| p != 0)
     }
 
     /// SIGTERM, then SIGKILL after 2 s; it is not restarted afterwards.
-    pub fn stop(&mut self, inst: &mut Instance) {
+    pub(super) fn stop(&mut self, inst: &mut Instance) {
         if let Some(i) = self.index.take() {
             inst.proc(i).stop();
         }
