@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The production driver does not ship the emulator (issue 15): `mti-emulator` is not in the
 # dependency tree of `mti-driver` (normal and build dependencies, all features), read from
-# `cargo tree`. The tests crate and `mti soak` may depend on both.
+# `cargo tree`. The tests crate and `mti-dev soak` may depend on both.
 # Usage: scripts/check-driver-deps.sh; exits 1 naming the path to the emulator if it is there.
 set -euo pipefail
 cd "$(dirname "$0")/.."

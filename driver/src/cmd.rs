@@ -131,6 +131,7 @@ pub struct Cli {
     /// Less log output.
     #[arg(short, long, global = true, action = clap::ArgAction::Count)]
     pub quiet: u8,
+    /// Options that override the `[driver]` section.
     #[command(flatten)]
     pub overrides: DriverOverrides,
     /// Stop after this many samples (default: run until Ctrl-C / SIGTERM).
@@ -149,6 +150,7 @@ pub struct Cli {
     /// Record what is published (raw, imu, and the simulator's truth) to this MCAP file.
     #[arg(long)]
     pub record: Option<PathBuf>,
+    /// A command besides publishing (none: publish from the configured source).
     #[command(subcommand)]
     pub command: Option<Command>,
 }

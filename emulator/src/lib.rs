@@ -9,7 +9,7 @@
 //!   [`faults::Injector`]: line faults that a conforming decoder can account for exactly;
 //!   [`pty::Pty`]: the pseudo-terminal; [`waker::Waker`]: waiting for due instants on time.
 //! - [`SentFrame`]: one line of the sent-frames log (`--log-sent`), and [`EmulatorStats`] its
-//!   summary (`--summary`): the typed files the tests and `mti soak` read ([`sent`]).
+//!   summary (`--summary`): the typed files the tests and `mti-dev soak` read ([`sent`]).
 //! - [`cmd`]: the `mti-emulator` binary's command line ([`cmd::Cli`]) and what it does.
 
 pub mod cmd;

@@ -45,7 +45,7 @@ pub enum EmulatorError {
 }
 
 /// What the emulator did: its final log line, and the typed summary file (`--summary FILE`,
-/// [`crate::write_summary`]) that tests and `mti soak` read.
+/// [`crate::write_summary`]) that tests and `mti-dev soak` read.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EmulatorStats {

@@ -2,7 +2,7 @@
 //! MTData2 frame it produced, as a JSON line, with the frame's fate ([`read_sent_log`] reads
 //! it back); and its summary (`--summary FILE`), the [`EmulatorStats`] it ends with as one
 //! JSON object ([`write_summary`], [`read_summary`]). The types the emulator writes and the
-//! tests and `mti soak` read: nothing reads the emulator's log text.
+//! tests and `mti-dev soak` read: nothing reads the emulator's log text.
 
 use crate::EmulatorStats;
 use serde::{Deserialize, Serialize};

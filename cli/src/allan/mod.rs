@@ -1,7 +1,7 @@
 //! `mti allan`: the Allan analysis of a recording's static data, per topic and axis, and the
 //! text table of its noise terms. The plot is in [`plot`].
 
-pub mod plot;
+pub(crate) mod plot;
 
 use anyhow::{Context, Result, bail};
 use mti_filter::allan::{self, AllanOptions, AxisAllan, TriadFigures, units};
@@ -12,7 +12,7 @@ use std::path::Path;
 /// Which channel of a recording is analysed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
 #[serde(rename_all = "lowercase")]
-pub enum Topic {
+pub(crate) enum Topic {
     /// The driver's `raw` samples.
     Raw,
     /// The filter service's `filtered` samples.
@@ -21,7 +21,7 @@ pub enum Topic {
 
 impl Topic {
     /// The lower-case name.
-    pub fn name(self) -> &'static str {
+    pub(crate) fn name(self) -> &'static str {
         match self {
             Topic::Raw => "raw",
             Topic::Filtered => "filtered",
@@ -30,7 +30,7 @@ impl Topic {
 }
 
 /// Sensor and axis names in the order of the six axes (gyr x, y, z, acc x, y, z).
-pub const AXES: [(&str, &str); 6] = [
+pub(crate) const AXES: [(&str, &str); 6] = [
     ("gyr", "x"),
     ("gyr", "y"),
     ("gyr", "z"),
@@ -41,7 +41,7 @@ pub const AXES: [(&str, &str); 6] = [
 
 /// Six axes of samples (gyr x, y, z in rad/s, acc x, y, z in m/s²) and their rate.
 #[derive(Debug, Clone)]
-pub struct SixAxes {
+pub(crate) struct SixAxes {
     /// Samples per axis.
     pub axes: [Vec<f64>; 6],
     /// Sample rate, Hz.
@@ -50,7 +50,7 @@ pub struct SixAxes {
 
 impl SixAxes {
     /// From per-sample rows (gyr x, y, z, acc x, y, z) and the rate, Hz.
-    pub fn from_rows(rows: impl Iterator<Item = [f64; 6]>, rate_hz: f64) -> Self {
+    pub(crate) fn from_rows(rows: impl Iterator<Item = [f64; 6]>, rate_hz: f64) -> Self {
         let mut axes: [Vec<f64>; 6] = Default::default();
         for r in rows {
             for (a, v) in axes.iter_mut().zip(r) {
@@ -61,13 +61,13 @@ impl SixAxes {
     }
 
     /// Number of samples.
-    pub fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         self.axes[0].len()
     }
 }
 
 /// The sample rate from measurement stamps (ns): 1/median interval, Hz.
-pub fn rate_from_stamps(stamps: &[u64]) -> Option<f64> {
+pub(crate) fn rate_from_stamps(stamps: &[u64]) -> Option<f64> {
     let mut d: Vec<u64> = stamps
         .windows(2)
         .filter_map(|w| w[1].checked_sub(w[0]))
@@ -83,7 +83,7 @@ pub fn rate_from_stamps(stamps: &[u64]) -> Option<f64> {
 
 /// Reads `topics` of the recording at `path` (device `device`, or the first found) as six axes
 /// each. Errors name the file.
-pub fn read_topics(
+pub(crate) fn read_topics(
     path: &Path,
     device: Option<&str>,
     topics: &[Topic],
@@ -141,7 +141,7 @@ pub fn read_topics(
 
 /// The analysis of one topic: six axes.
 #[derive(Debug, Clone)]
-pub struct TopicAllan {
+pub(crate) struct TopicAllan {
     /// The topic.
     pub topic: Topic,
     /// Samples per axis.
@@ -154,7 +154,7 @@ pub struct TopicAllan {
 
 impl TopicAllan {
     /// The gyroscope's and the accelerometer's triad figures (means over the axes).
-    pub fn figures(&self) -> (TriadFigures, TriadFigures) {
+    pub(crate) fn figures(&self) -> (TriadFigures, TriadFigures) {
         (
             allan::triad_params_from(&self.axes[..3]),
             allan::triad_params_from(&self.axes[3..]),
@@ -163,7 +163,7 @@ impl TopicAllan {
 }
 
 /// Analyses the six axes of `data` (all cores). `what` names the data in errors.
-pub fn analyse(
+pub(crate) fn analyse(
     topic: Topic,
     data: &SixAxes,
     options: &AllanOptions,
@@ -194,7 +194,7 @@ pub fn analyse(
 
 /// One line of `mti allan --json`: an axis, SI units.
 #[derive(Debug, Serialize)]
-pub struct JsonAxis<'a> {
+pub(crate) struct JsonAxis<'a> {
     /// The topic, present when several were analysed.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub topic: Option<&'static str>,
@@ -215,22 +215,25 @@ pub struct JsonAxis<'a> {
 /// How precisely a record of `duration_s` seconds can pin the K of an axis at all: the
 /// Cramér–Rao bound on sd(ln K) at its recovered N and K
 /// ([`mti_filter::allan::bounds::k_sd_ln_bound`]), dimensionless. `None` without N or K.
-pub fn k_precision(a: &AxisAllan, duration_s: f64) -> Option<f64> {
+pub(crate) fn k_precision(a: &AxisAllan, duration_s: f64) -> Option<f64> {
     allan::bounds::k_sd_ln_bound(a.n?, a.k?, duration_s)
 }
 
 /// Above this Cramér–Rao bound on sd(ln K) the table and `--emit-config` say the record is too
 /// short to pin K, and how long a one would pin it to [`K_PRECISION_GOAL`].
-pub const K_PRECISION_WARN: f64 = 0.15;
+pub(crate) const K_PRECISION_WARN: f64 = 0.15;
 
 /// The sd(ln K) a record long enough to pin K is taken to reach, dimensionless.
-pub const K_PRECISION_GOAL: f64 = 0.10;
+pub(crate) const K_PRECISION_GOAL: f64 = 0.10;
 
 /// When `axes`' worst K bound for a record of `duration_s` s is above [`K_PRECISION_WARN`]:
 /// that bound, and the record length in hours that would bring that axis to
 /// [`K_PRECISION_GOAL`] (searched with the bound, `None` beyond 1000 h). `None` when every axis
 /// with N and K is pinned well enough.
-pub fn k_precision_warning(axes: &[AxisAllan], duration_s: f64) -> Option<(f64, Option<f64>)> {
+pub(crate) fn k_precision_warning(
+    axes: &[AxisAllan],
+    duration_s: f64,
+) -> Option<(f64, Option<f64>)> {
     let (worst, a) = axes
         .iter()
         .filter_map(|a| Some((k_precision(a, duration_s)?, a)))
@@ -244,7 +247,7 @@ pub fn k_precision_warning(axes: &[AxisAllan], duration_s: f64) -> Option<(f64, 
 }
 
 /// "about H h" for a record length in hours, or "over 1000 h".
-pub fn hours_text(hours: Option<f64>) -> String {
+pub(crate) fn hours_text(hours: Option<f64>) -> String {
     hours.map_or("over 1000 h".to_owned(), |h| {
         if h < 10.0 {
             format!("about {h:.1} h")
@@ -257,21 +260,21 @@ pub fn hours_text(hours: Option<f64>) -> String {
 /// How many times larger an axis' rate ramp R is than the slope its rate random walk K alone
 /// leaves on a record of `duration_s` seconds by chance
 /// ([`mti_filter::allan::trend::chance_slope_sd`]), dimensionless. `None` without R or K.
-pub fn ramp_significance(a: &AxisAllan, duration_s: f64) -> Option<f64> {
+pub(crate) fn ramp_significance(a: &AxisAllan, duration_s: f64) -> Option<f64> {
     let sd = allan::trend::chance_slope_sd(a.k?, duration_s);
     (sd > 0.0).then(|| a.r.map(|r| r.abs() / sd)).flatten()
 }
 
 /// Above this [`ramp_significance`] the table says the ramp is a drift, not chance, and that
 /// `--detrend` removes it.
-pub const RAMP_WARN: f64 = 4.0;
+pub(crate) const RAMP_WARN: f64 = 4.0;
 
 fn opt(v: Option<f64>, f: impl Fn(f64) -> String) -> String {
     v.map_or("-".to_owned(), f)
 }
 
 /// The text table of one topic's terms, SI and data-sheet units.
-pub fn table(t: &TopicAllan) -> String {
+pub(crate) fn table(t: &TopicAllan) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,

@@ -16,7 +16,7 @@ use std::sync::Once;
 static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 
 /// The figure's size, pixels.
-pub const SIZE: (u32, u32) = (1800, 800);
+pub(crate) const SIZE: (u32, u32) = (1800, 800);
 
 const COLOURS: [RGBColor; 3] = [
     RGBColor(0xd6, 0x27, 0x28), // x red
@@ -35,7 +35,7 @@ fn register_font() -> Result<()> {
 }
 
 /// Writes the figure of `topics` to `path` (`.png` or `.svg`).
-pub fn write(path: &Path, topics: &[TopicAllan], title: &str) -> Result<()> {
+pub(crate) fn write(path: &Path, topics: &[TopicAllan], title: &str) -> Result<()> {
     register_font()?;
     let ext = path
         .extension()

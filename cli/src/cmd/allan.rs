@@ -13,7 +13,7 @@ use std::time::Instant;
 
 /// Arguments of `mti allan`.
 #[derive(Debug, Args)]
-pub struct AllanArgs {
+pub(crate) struct AllanArgs {
     /// The recording (MCAP, as written by `mti record`).
     file: PathBuf,
     /// Channel(s) to analyse; give it several times to overlay them in the plot.
@@ -45,7 +45,7 @@ pub struct AllanArgs {
 const LONG_INPUT: usize = 200_000;
 
 /// Runs `mti allan`.
-pub fn run(common: &Common, args: AllanArgs) -> Result<()> {
+pub(crate) fn run(common: &Common, args: AllanArgs) -> Result<()> {
     let mut topics = args.topic.clone();
     topics.dedup();
     let path = &args.file;

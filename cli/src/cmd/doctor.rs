@@ -10,7 +10,7 @@ use std::path::PathBuf;
 
 /// Arguments of `mti doctor`.
 #[derive(Debug, Args)]
-pub struct DoctorArgs {
+pub(crate) struct DoctorArgs {
     /// The port to check (default: every Xsens USB port found).
     #[arg(long)]
     port: Option<String>,
@@ -34,7 +34,7 @@ pub struct DoctorArgs {
 }
 
 /// Runs `mti doctor`; fails (exit status 1) when a finding is a problem.
-pub fn run(_common: &Common, args: DoctorArgs) -> Result<()> {
+pub(crate) fn run(_common: &Common, args: DoctorArgs) -> Result<()> {
     let user = match &args.user {
         Some(name) => match User::named(&args.root, name) {
             Some(u) => u,

@@ -13,7 +13,7 @@ use std::time::Duration;
 
 /// Arguments of `mti echo`.
 #[derive(Debug, Args)]
-pub struct EchoArgs {
+pub(crate) struct EchoArgs {
     /// The topic: raw or filtered.
     topic: Topic,
     /// Stop after this many samples.
@@ -25,7 +25,7 @@ pub struct EchoArgs {
 }
 
 /// Runs `mti echo`. A closed stdout (`mti echo … | head`) ends it quietly.
-pub fn run(common: &Common, args: EchoArgs) -> Result<()> {
+pub(crate) fn run(common: &Common, args: EchoArgs) -> Result<()> {
     let result = echo_topic(common, &args);
     match result {
         Err(e)
@@ -82,7 +82,7 @@ fn echo<T: ImuSample + Serialize>(
     args: &EchoArgs,
     line: impl Fn(&T) -> String,
 ) -> Result<()> {
-    let client = common.client()?;
+    let client = crate::common::client(common)?;
     let mut sub = client.subscribe::<T>()?;
     let stop = stop_flag()?;
     let mut out = std::io::stdout().lock();

@@ -13,7 +13,7 @@ use serde::Serialize;
 
 /// Arguments of `mti eval`.
 #[derive(Debug, Args)]
-pub struct EvalArgs {
+pub(crate) struct EvalArgs {
     /// Which scenario: static (1 h), dynamic (10 min), mixed (10 min) or all.
     #[arg(long, default_value = "all")]
     scenario: ScenarioArg,
@@ -91,7 +91,7 @@ fn scaled(noise: &mti_driver::sim::NoiseConfig, k: f64) -> mti_driver::sim::Nois
 }
 
 /// Runs `mti eval`.
-pub fn run(common: &Common, args: EvalArgs) -> Result<()> {
+pub(crate) fn run(common: &Common, args: EvalArgs) -> Result<()> {
     let file = common.file()?;
     let driver: DriverConfig = file.section("driver")?;
     let filter: FilterConfig = file.section("filter")?;

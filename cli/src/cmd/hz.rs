@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 
 /// Arguments of `mti hz`.
 #[derive(Debug, Args)]
-pub struct HzArgs {
+pub(crate) struct HzArgs {
     /// The topic: raw or filtered.
     topic: Topic,
     /// Measure for this long, s (default: until Ctrl-C).
@@ -28,7 +28,7 @@ pub struct HzArgs {
 
 /// Latency percentiles, ns.
 #[derive(Debug, Serialize)]
-pub struct Latency {
+pub(crate) struct Latency {
     p50: u64,
     p99: u64,
     p999: u64,
@@ -37,7 +37,7 @@ pub struct Latency {
 
 /// The `--json` result.
 #[derive(Debug, Serialize)]
-pub struct HzReport {
+pub(crate) struct HzReport {
     topic: &'static str,
     received: u64,
     /// Rate from the samples' own stamps (device clock mapped to the host), Hz.
@@ -52,7 +52,7 @@ pub struct HzReport {
 }
 
 /// Runs `mti hz`.
-pub fn run(common: &Common, args: HzArgs) -> Result<()> {
+pub(crate) fn run(common: &Common, args: HzArgs) -> Result<()> {
     if let Some(s) = args.duration {
         mti_schemas::config::check_range("command line", "--duration", s, 1e-3, 1e9)?;
     }
@@ -63,7 +63,7 @@ pub fn run(common: &Common, args: HzArgs) -> Result<()> {
 }
 
 fn hz<T: ImuSample>(common: &Common, args: &HzArgs) -> Result<()> {
-    let client = common.client()?;
+    let client = crate::common::client(common)?;
     let mut sub = client.subscribe::<T>()?;
     let stop = stop_flag()?;
     let start = Instant::now();

@@ -1,10 +1,10 @@
 //! The `mti` subcommands, one module each.
 
-pub mod allan;
-pub mod doctor;
-pub mod echo;
-pub mod eval;
-pub mod hz;
-pub mod record;
-pub mod up;
-pub mod view;
+pub(crate) mod allan;
+pub(crate) mod doctor;
+pub(crate) mod echo;
+pub(crate) mod eval;
+pub(crate) mod hz;
+pub(crate) mod record;
+pub(crate) mod up;
+pub(crate) mod view;

@@ -22,7 +22,7 @@ use std::time::{Duration, Instant};
 
 /// Arguments of `mti up`.
 #[derive(Debug, Args)]
-pub struct UpArgs {
+pub(crate) struct UpArgs {
     #[command(flatten)]
     driver: DriverOverrides,
     /// Filter algorithm (overrides filter.algorithm).
@@ -148,7 +148,7 @@ fn sibling(name: &str) -> Result<PathBuf> {
 }
 
 /// Runs `mti up`.
-pub fn run(common: &Common, args: UpArgs) -> Result<()> {
+pub(crate) fn run(common: &Common, args: UpArgs) -> Result<()> {
     // Check the whole configuration before starting anything.
     let file = common.file()?;
     let origin = file.origin();
@@ -253,7 +253,7 @@ fn supervise(
 ) -> Result<()> {
     // The status subscriptions exist before the children start, so no child ever meets a
     // half-created node of ours (iceoryx2 would report it as dead and try to clean it).
-    let client = common.client()?;
+    let client = crate::common::client(common)?;
     let mut raw = client.subscribe_raw()?;
     let mut filtered = client.subscribe_filtered()?;
     for c in children.iter_mut() {

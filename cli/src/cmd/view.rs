@@ -8,7 +8,7 @@ use mti_bridge::app::Settings;
 
 /// Arguments of `mti view`.
 #[derive(Debug, Args)]
-pub struct ViewArgs {
+pub(crate) struct ViewArgs {
     /// Address to listen on, overriding `[view] host` (0.0.0.0: every interface).
     #[arg(long)]
     host: Option<String>,
@@ -21,7 +21,7 @@ pub struct ViewArgs {
 }
 
 /// Runs `mti view`.
-pub fn run(common: &Common, args: ViewArgs) -> Result<()> {
+pub(crate) fn run(common: &Common, args: ViewArgs) -> Result<()> {
     let mut s = Settings::load(&common.file()?)?;
     if let Some(h) = args.host {
         s.view.host = h;

@@ -6,7 +6,7 @@ use serde::Serialize;
 
 /// One axis' terms, SI units (gyr rad/s, acc m/s²).
 #[derive(Debug, Clone, Serialize, PartialEq)]
-pub struct AxisTerms {
+pub(crate) struct AxisTerms {
     /// `gyr` or `acc`.
     pub sensor: &'static str,
     /// `x`, `y` or `z`.
@@ -38,7 +38,7 @@ const AXES: [(&str, &str); 6] = [
 
 /// The terms of the six axes of `out` (per sample gyr x, y, z, acc x, y, z) at `rate_hz`.
 /// An axis that cannot be analysed (too short) has every term `None`.
-pub fn terms(out: &[[f64; 6]], rate_hz: f64) -> Vec<AxisTerms> {
+pub(crate) fn terms(out: &[[f64; 6]], rate_hz: f64) -> Vec<AxisTerms> {
     let cols: Vec<Vec<f64>> = (0..6).map(|j| out.iter().map(|r| r[j]).collect()).collect();
     let refs: Vec<&[f64]> = cols.iter().map(Vec::as_slice).collect();
     let res = analyse_axes(&refs, rate_hz, &AllanOptions::default(), 0);

@@ -4,7 +4,7 @@
 use serde::Serialize;
 
 /// RMSE per axis (gyr x, y, z in rad/s, acc x, y, z in m/s²).
-pub fn rmse(out: &[[f64; 6]], truth: &[[f64; 6]]) -> [f64; 6] {
+pub(crate) fn rmse(out: &[[f64; 6]], truth: &[[f64; 6]]) -> [f64; 6] {
     let mut sum = [0.0; 6];
     for (o, t) in out.iter().zip(truth) {
         for i in 0..6 {
@@ -17,13 +17,13 @@ pub fn rmse(out: &[[f64; 6]], truth: &[[f64; 6]]) -> [f64; 6] {
 }
 
 /// The mean of three axes.
-pub fn mean3(v: &[f64]) -> f64 {
+pub(crate) fn mean3(v: &[f64]) -> f64 {
     v.iter().take(3).sum::<f64>() / 3.0
 }
 
 /// Lag of the output behind the truth, ms, per sensor.
 #[derive(Debug, Clone, Copy, Serialize, PartialEq)]
-pub struct Lag {
+pub(crate) struct Lag {
     /// Delay that maximises the cross-correlation of output and truth, gyroscope axes
     /// pooled, ms.
     pub gyr: f64,
@@ -94,7 +94,7 @@ fn rise_time_ms(out: &[[f64; 6]], truth: &[[f64; 6]], rate_hz: f64, min_step: f6
 }
 
 /// The lag figures of one output.
-pub fn lag(out: &[[f64; 6]], truth: &[[f64; 6]], rate_hz: f64) -> Lag {
+pub(crate) fn lag(out: &[[f64; 6]], truth: &[[f64; 6]], rate_hz: f64) -> Lag {
     let ms = 1000.0 / rate_hz;
     Lag {
         gyr: xcorr_lag(out, truth, 0..3) as f64 * ms,

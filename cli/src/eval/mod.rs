@@ -4,10 +4,10 @@
 //! through [`FilterBank`], the code path of the service. Truth for scoring is the physical
 //! signal plus the constant turn-on bias (`docs/msharkf.md` §Scoring).
 
-pub mod allan;
-pub mod metrics;
-pub mod oracle;
-pub mod suite;
+pub(crate) mod allan;
+pub(crate) mod metrics;
+pub(crate) mod oracle;
+pub(crate) mod suite;
 
 use mti_driver::sim::{NoiseConfig, Profile, SimConfig, Simulator};
 use mti_filter::bank::FilterBank;
@@ -19,7 +19,7 @@ use serde::Serialize;
 /// A scored scenario.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
 #[serde(rename_all = "lowercase")]
-pub enum Scenario {
+pub(crate) enum Scenario {
     /// 1 h at rest (gravity on z).
     Static,
     /// 10 min UAV-like flight.
@@ -30,10 +30,10 @@ pub enum Scenario {
 
 impl Scenario {
     /// The three scenarios, in report order.
-    pub const ALL: [Scenario; 3] = [Scenario::Static, Scenario::Dynamic, Scenario::Mixed];
+    pub(crate) const ALL: [Scenario; 3] = [Scenario::Static, Scenario::Dynamic, Scenario::Mixed];
 
     /// The motion profile.
-    pub fn profile(self) -> Profile {
+    pub(crate) fn profile(self) -> Profile {
         match self {
             Scenario::Static => Profile::Static,
             Scenario::Dynamic => Profile::Drone,
@@ -42,7 +42,7 @@ impl Scenario {
     }
 
     /// The default length, s.
-    pub fn default_duration_s(self) -> f64 {
+    pub(crate) fn default_duration_s(self) -> f64 {
         match self {
             Scenario::Static => 3600.0,
             Scenario::Dynamic | Scenario::Mixed => 600.0,
@@ -50,7 +50,7 @@ impl Scenario {
     }
 
     /// The lower-case name.
-    pub fn name(self) -> &'static str {
+    pub(crate) fn name(self) -> &'static str {
         match self {
             Scenario::Static => "static",
             Scenario::Dynamic => "dynamic",
@@ -61,7 +61,7 @@ impl Scenario {
 
 /// One simulated run: the raw stream and the scoring truth per sample (gyr x, y, z, acc x,
 /// y, z).
-pub struct Recording {
+pub(crate) struct Recording {
     /// Raw samples as the driver would publish them.
     pub raw: Vec<RawImuSample>,
     /// Scoring truth per sample.
@@ -71,7 +71,7 @@ pub struct Recording {
 }
 
 /// Simulates a scenario; `progress` is called with the fraction done.
-pub fn simulate(
+pub(crate) fn simulate(
     scenario: Scenario,
     rate_hz: f64,
     duration_s: f64,
@@ -120,7 +120,7 @@ pub fn simulate(
 
 /// Filters a recording with `config`; returns the output per sample (gyr x, y, z, acc x,
 /// y, z). `Algorithm::None` gives the raw values.
-pub fn run_filter(rec: &Recording, config: &FilterConfig) -> Vec<[f64; 6]> {
+pub(crate) fn run_filter(rec: &Recording, config: &FilterConfig) -> Vec<[f64; 6]> {
     let mut bank = FilterBank::new(config.clone());
     rec.raw
         .iter()
@@ -132,7 +132,7 @@ pub fn run_filter(rec: &Recording, config: &FilterConfig) -> Vec<[f64; 6]> {
 }
 
 /// The name under which an algorithm is reported (`raw` for `none`).
-pub fn report_name(a: Algorithm) -> &'static str {
+pub(crate) fn report_name(a: Algorithm) -> &'static str {
     match a {
         Algorithm::None => "raw",
         other => other.name(),

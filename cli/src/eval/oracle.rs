@@ -6,7 +6,7 @@ use mti_filter::config::FilterConfig;
 use mti_schemas::Algorithm;
 
 /// The oracle's choice and its output.
-pub struct Oracle {
+pub(crate) struct Oracle {
     /// The chosen q_a of the gyroscope triad, (rad/s)² per sample.
     pub q_gyr: f64,
     /// The chosen q_a of the accelerometer triad, (m/s²)² per sample.
@@ -25,7 +25,7 @@ fn kf_with(base: &FilterConfig, q_gyr: f64, q_acc: f64) -> FilterConfig {
 
 /// Searches q_a on a log grid (two decades per step, then refined to 1/8 decade) for both
 /// sensors at once (the triads are independent, so one pass scores both).
-pub fn search(rec: &Recording, base: &FilterConfig, mut progress: impl FnMut()) -> Oracle {
+pub(crate) fn search(rec: &Recording, base: &FilterConfig, mut progress: impl FnMut()) -> Oracle {
     let score = |qg: f64, qa: f64| {
         let out = run_filter(rec, &kf_with(base, qg, qa));
         let r = metrics::rmse(&out, &rec.truth);

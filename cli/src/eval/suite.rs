@@ -11,7 +11,7 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// The suite's motion classes, in report order.
-pub const CLASSES: [(&str, Profile); 7] = [
+pub(crate) const CLASSES: [(&str, Profile); 7] = [
     ("rest", Profile::Static),
     ("hover", Profile::Hover),
     ("aggressive", Profile::Aggressive),
@@ -21,18 +21,18 @@ pub const CLASSES: [(&str, Profile); 7] = [
     ("steps", Profile::Steps),
 ];
 /// Sensor noise as multiples of the configured figures.
-pub const NOISE_SCALES: [f64; 4] = [0.5, 1.0, 1.5, 2.0];
+pub(crate) const NOISE_SCALES: [f64; 4] = [0.5, 1.0, 1.5, 2.0];
 /// Stream rates, Hz.
-pub const RATES_HZ: [f64; 3] = [100.0, 400.0, 1000.0];
+pub(crate) const RATES_HZ: [f64; 3] = [100.0, 400.0, 1000.0];
 /// First seed of the tuning set (defaults were chosen on these only).
-pub const TUNING_SEED_BASE: u64 = 1_000;
+pub(crate) const TUNING_SEED_BASE: u64 = 1_000;
 /// First seed of the test set (acceptance is checked on these).
-pub const TEST_SEED_BASE: u64 = 50_000;
+pub(crate) const TEST_SEED_BASE: u64 = 50_000;
 
 /// Which seeds a run uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
 #[serde(rename_all = "lowercase")]
-pub enum SeedSet {
+pub(crate) enum SeedSet {
     /// The seeds the defaults were tuned on.
     Tuning,
     /// The seeds acceptance is checked on (never tuned on).
@@ -41,7 +41,7 @@ pub enum SeedSet {
 
 /// One case of the suite.
 #[derive(Debug, Clone, Copy, Serialize)]
-pub struct Case {
+pub(crate) struct Case {
     /// Motion class.
     pub class: &'static str,
     /// Noise scale.
@@ -58,7 +58,7 @@ pub struct Case {
 
 /// RMSE per axis of one sensor pair.
 #[derive(Debug, Clone, Copy, Serialize)]
-pub struct Rmse {
+pub(crate) struct Rmse {
     /// Gyroscope x, y, z, rad/s.
     pub gyr: [f64; 3],
     /// Accelerometer x, y, z, m/s².
@@ -74,14 +74,14 @@ impl Rmse {
     }
 
     /// Mean over the three axes of (gyr, acc).
-    pub fn means(&self) -> [f64; 2] {
+    pub(crate) fn means(&self) -> [f64; 2] {
         [metrics::mean3(&self.gyr), metrics::mean3(&self.acc)]
     }
 }
 
 /// One line of `mti eval --suite --json`: one case and algorithm.
 #[derive(Debug, Clone, Serialize)]
-pub struct SuiteLine {
+pub(crate) struct SuiteLine {
     /// The case.
     #[serde(flatten)]
     pub case: Case,
@@ -99,7 +99,7 @@ pub struct SuiteLine {
 
 /// The cases of the suite; `duration_s` overrides every case's length (default: rest 300 s,
 /// the others 120 s).
-pub fn cases(set: SeedSet, duration_s: Option<f64>) -> Vec<Case> {
+pub(crate) fn cases(set: SeedSet, duration_s: Option<f64>) -> Vec<Case> {
     let base = match set {
         SeedSet::Tuning => TUNING_SEED_BASE,
         SeedSet::Test => TEST_SEED_BASE,
@@ -128,7 +128,7 @@ pub fn cases(set: SeedSet, duration_s: Option<f64>) -> Vec<Case> {
 }
 
 /// The noise levels scaled by `k` (white, bias instability, rate random walk, turn-on bias).
-pub fn scaled(noise: &NoiseConfig, k: f64) -> NoiseConfig {
+pub(crate) fn scaled(noise: &NoiseConfig, k: f64) -> NoiseConfig {
     let mut n = *noise;
     for t in [&mut n.gyr, &mut n.acc] {
         t.noise_density *= k;
@@ -178,11 +178,11 @@ fn simulate(case: &Case, noise: &NoiseConfig) -> super::Recording {
 }
 
 /// An algorithm of the suite: a report name and its configuration.
-pub type Entry = (String, FilterConfig);
+pub(crate) type Entry = (String, FilterConfig);
 
 /// Runs every case on `threads` threads; `tick` is called once per finished case. Lines come
 /// back in case order, per case: the entries in order, then `oracle`.
-pub fn run(
+pub(crate) fn run(
     cases: &[Case],
     set: SeedSet,
     noise: &NoiseConfig,
@@ -254,12 +254,12 @@ fn run_case(
 }
 
 /// Relative slack on "≤ raw" where the oracle itself gains nothing (oracle ≥ raw/(1+slack)).
-pub const RAW_SLACK: f64 = 0.02;
+pub(crate) const RAW_SLACK: f64 = 0.02;
 /// The acceptance ceiling on RMSE / oracle RMSE.
-pub const ORACLE_CEILING: f64 = 1.5;
+pub(crate) const ORACLE_CEILING: f64 = 1.5;
 
 /// The bound "≤ raw" allows on a case for a sensor of raw RMSE `raw` and oracle RMSE `oracle`.
-pub fn raw_bound(raw: f64, oracle: f64) -> f64 {
+pub(crate) fn raw_bound(raw: f64, oracle: f64) -> f64 {
     if oracle * (1.0 + RAW_SLACK) >= raw {
         raw * (1.0 + RAW_SLACK)
     } else {
@@ -269,7 +269,7 @@ pub fn raw_bound(raw: f64, oracle: f64) -> f64 {
 
 /// What fails acceptance on one line (empty when it passes): per sensor, worse than raw on a
 /// moving case, or beyond 1.5× the oracle.
-pub fn failures(l: &SuiteLine) -> Vec<String> {
+pub(crate) fn failures(l: &SuiteLine) -> Vec<String> {
     let mut out = Vec::new();
     let m = l.rmse.means();
     let raw = l.raw_rmse.means();
