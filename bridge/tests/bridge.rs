@@ -225,7 +225,7 @@ fn a_far_consumer_gets_every_sample_and_sees_bridge_restarts_as_gaps() -> Result
         Duration::from_secs(10),
     )?;
     let (export2, took, missed, new_session, seq, s_session) =
-        restart_and_recover(&mut remote, || near.spawn("mti-bridge", &[]))?;
+        restart_and_recover(&mut remote, || Ok(near.spawn("mti-bridge", &[])?))?;
     eprintln!("export restart: first far sample {took:?} after the restart, {missed} missed");
     assert!(took < Duration::from_secs(2), "recovery took {took:?}");
     assert!(missed > 0 && !new_session && s_session == session);
@@ -247,7 +247,7 @@ fn a_far_consumer_gets_every_sample_and_sees_bridge_restarts_as_gaps() -> Result
         Duration::from_secs(10),
     )?;
     let (_import, took, missed, new_session, seq, s_session) =
-        restart_and_recover(&mut remote, || far.spawn("mti-bridge", &[]))?;
+        restart_and_recover(&mut remote, || Ok(far.spawn("mti-bridge", &[])?))?;
     eprintln!("import restart: first far sample {took:?} after the restart, {missed} missed");
     assert!(took < Duration::from_secs(2), "recovery took {took:?}");
     assert!(missed > 0 && !new_session && s_session == session);

@@ -5,10 +5,36 @@
 //! partial last line, which is not a record.
 
 use crate::LogTail;
-use anyhow::{Context, Result};
 use mti_schemas::names::Topic;
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use thiserror::Error;
+
+/// Why records could not be written or read.
+#[derive(Debug, Error)]
+pub enum RecordError {
+    /// A record did not encode as JSON.
+    #[error("encoding a fault-client record: {0}")]
+    Encode(#[source] serde_json::Error),
+    /// The records file could not be read.
+    #[error("reading {path}: {source}")]
+    Read {
+        /// The records file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// A complete line is not a [`FaultRecord`].
+    #[error("{path}: not a fault-client record: `{line}`: {source}")]
+    Parse {
+        /// The records file.
+        path: PathBuf,
+        /// The line.
+        line: String,
+        /// What serde said.
+        source: serde_json::Error,
+    },
+}
 
 /// One record of the fault client.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -95,19 +121,24 @@ mod topic_name {
 }
 
 /// One record as a JSON line.
-pub fn to_line(record: &FaultRecord) -> Result<String> {
-    Ok(serde_json::to_string(record)?)
+pub fn to_line(record: &FaultRecord) -> Result<String, RecordError> {
+    serde_json::to_string(record).map_err(RecordError::Encode)
 }
 
-fn parse(line: &str, path: &Path) -> Result<FaultRecord> {
-    serde_json::from_str(line)
-        .with_context(|| format!("{}: not a fault-client record: `{line}`", path.display()))
+fn parse(line: &str, path: &Path) -> Result<FaultRecord, RecordError> {
+    serde_json::from_str(line).map_err(|source| RecordError::Parse {
+        path: path.to_owned(),
+        line: line.to_owned(),
+        source,
+    })
 }
 
 /// Every complete record of the file (a partial last line is not one).
-pub fn read_records(path: &Path) -> Result<Vec<FaultRecord>> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+pub fn read_records(path: &Path) -> Result<Vec<FaultRecord>, RecordError> {
+    let text = std::fs::read_to_string(path).map_err(|source| RecordError::Read {
+        path: path.to_owned(),
+        source,
+    })?;
     let complete = match text.rfind('\n') {
         Some(i) => &text[..=i],
         None => "",
@@ -117,7 +148,7 @@ pub fn read_records(path: &Path) -> Result<Vec<FaultRecord>> {
 
 /// Follows a records file as the client writes it.
 pub struct RecordTail {
-    path: std::path::PathBuf,
+    path: PathBuf,
     tail: LogTail,
 }
 
@@ -131,7 +162,7 @@ impl RecordTail {
     }
 
     /// The complete records added since the last call.
-    pub fn records(&mut self) -> Result<Vec<FaultRecord>> {
+    pub fn records(&mut self) -> Result<Vec<FaultRecord>, RecordError> {
         self.tail
             .lines()
             .iter()

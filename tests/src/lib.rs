@@ -6,13 +6,95 @@
 pub mod fault_client;
 pub mod serial;
 
-use anyhow::{Context, Result, bail};
-use mti_client::Client;
+use mti_client::{Client, ClientError};
 use mti_schemas::config::TransportConfig;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
+use thiserror::Error;
+
+/// Why an [`Instance`] could not be made.
+#[derive(Debug, Error)]
+pub enum InstanceError {
+    /// The temporary folder could not be created.
+    #[error("creating the instance's temporary folder: {0}")]
+    TempDir(#[source] std::io::Error),
+    /// The config file could not be written.
+    #[error("writing the instance's config file {path}: {source}")]
+    Config {
+        /// The config file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+}
+
+/// Why [`Instance::spawn`] could not start a binary.
+#[derive(Debug, Error)]
+pub enum SpawnError {
+    /// The log file could not be created (or its handle duplicated for stdout).
+    #[error("creating the log file {path}: {source}")]
+    Log {
+        /// The log file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The binary could not be started.
+    #[error("starting {program}: {source}")]
+    Start {
+        /// The binary.
+        program: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+}
+
+/// Why [`Proc::wait_exit`] has no exit code.
+#[derive(Debug, Error)]
+pub enum WaitError {
+    /// The process was reaped by an earlier wait.
+    #[error("already reaped")]
+    AlreadyReaped,
+    /// Its status could not be read.
+    #[error("waiting for pid {pid}: {source}")]
+    Wait {
+        /// The pid.
+        pid: u32,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// It did not exit in time.
+    #[error("pid {pid} still running after {timeout:?}")]
+    Timeout {
+        /// The pid.
+        pid: u32,
+        /// How long it was given.
+        timeout: Duration,
+    },
+}
+
+/// Why [`record_sim`] made no recording.
+#[derive(Debug, Error)]
+pub enum RecordSimError {
+    /// `mti-driver` could not be run.
+    #[error("running {program}: {source}")]
+    Start {
+        /// The binary.
+        program: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// `mti-driver --record` failed.
+    #[error("mti-driver --record failed: {stderr}")]
+    Failed {
+        /// Its exit status.
+        status: ExitStatus,
+        /// What it wrote to stderr.
+        stderr: String,
+    },
+}
 
 /// Where the workspace's binaries are: beside the test executable's `deps/` folder.
 pub fn bin(name: &str) -> PathBuf {
@@ -38,8 +120,8 @@ static COUNTER: AtomicU32 = AtomicU32::new(0);
 
 impl Instance {
     /// A fresh instance; `extra_toml` is appended to the config file.
-    pub fn new(extra_toml: &str) -> Result<Self> {
-        let dir = tempfile::tempdir()?;
+    pub fn new(extra_toml: &str) -> Result<Self, InstanceError> {
+        let dir = tempfile::tempdir().map_err(InstanceError::TempDir)?;
         let n = COUNTER.fetch_add(1, Ordering::Relaxed);
         let prefix = format!("mtit{}x{}_", std::process::id(), n);
         let root = dir.path().join("iox2");
@@ -54,7 +136,11 @@ impl Instance {
                 "[transport]\nprefix = \"{}\"\nroot_path = \"{}\"\n{extra_toml}",
                 transport.prefix, transport.root_path
             ),
-        )?;
+        )
+        .map_err(|source| InstanceError::Config {
+            path: config_path.clone(),
+            source,
+        })?;
         Ok(Self {
             transport,
             config_path,
@@ -68,26 +154,32 @@ impl Instance {
     }
 
     /// A client of `imu0` in this instance.
-    pub fn client(&self) -> Result<Client> {
-        Ok(Client::new("imu0", &self.transport)?)
+    pub fn client(&self) -> Result<Client, ClientError> {
+        Client::new("imu0", &self.transport)
     }
 
     /// Starts a binary with `--config <this instance>` and `args`.
-    pub fn spawn(&self, name: &str, args: &[&str]) -> Result<Proc> {
+    pub fn spawn(&self, name: &str, args: &[&str]) -> Result<Proc, SpawnError> {
         let log = self.dir.path().join(format!(
             "{name}-{}.log",
             COUNTER.fetch_add(1, Ordering::Relaxed)
         ));
-        let file = std::fs::File::create(&log)?;
-        let child = Command::new(bin(name))
+        let log_error = |source: std::io::Error| SpawnError::Log {
+            path: log.clone(),
+            source,
+        };
+        let file = std::fs::File::create(&log).map_err(log_error)?;
+        let stdout = file.try_clone().map_err(log_error)?;
+        let program = bin(name);
+        let child = Command::new(&program)
             .arg("--config")
             .arg(&self.config_path)
             .args(args)
             .stdin(Stdio::null())
-            .stdout(file.try_clone()?)
+            .stdout(stdout)
             .stderr(file)
             .spawn()
-            .with_context(|| format!("starting {}", bin(name).display()))?;
+            .map_err(|source| SpawnError::Start { program, source })?;
         Ok(Proc {
             child: Some(child),
             log,
@@ -166,18 +258,22 @@ impl Proc {
 
     /// Waits up to `timeout` for the exit; returns the exit code (None: killed by a signal),
     /// or an error on timeout.
-    pub fn wait_exit(&mut self, timeout: Duration) -> Result<Option<i32>> {
+    pub fn wait_exit(&mut self, timeout: Duration) -> Result<Option<i32>, WaitError> {
         let deadline = Instant::now() + timeout;
         let Some(child) = self.child.as_mut() else {
-            bail!("already reaped")
+            return Err(WaitError::AlreadyReaped);
         };
+        let pid = child.id();
         loop {
-            if let Some(status) = child.try_wait()? {
+            if let Some(status) = child
+                .try_wait()
+                .map_err(|source| WaitError::Wait { pid, source })?
+            {
                 self.child = None;
                 return Ok(status.code());
             }
             if Instant::now() >= deadline {
-                bail!("pid {} still running after {timeout:?}", child.id());
+                return Err(WaitError::Timeout { pid, timeout });
             }
             std::thread::sleep(Duration::from_millis(5));
         }
@@ -241,8 +337,9 @@ pub fn record_sim(
     rate: u32,
     count: u32,
     extra: &[&str],
-) -> Result<()> {
-    let out = Command::new(bin("mti-driver"))
+) -> Result<(), RecordSimError> {
+    let program = bin("mti-driver");
+    let out = Command::new(&program)
         .arg("--config")
         .arg(&inst.config_path)
         .args([
@@ -256,12 +353,13 @@ pub fn record_sim(
         .args(extra)
         .arg("--record")
         .arg(path)
-        .output()?;
+        .output()
+        .map_err(|source| RecordSimError::Start { program, source })?;
     if !out.status.success() {
-        bail!(
-            "mti-driver --record failed: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        return Err(RecordSimError::Failed {
+            status: out.status,
+            stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+        });
     }
     Ok(())
 }

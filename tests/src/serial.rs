@@ -5,12 +5,16 @@
 //! emulator's summary (`--summary`, [`EmulatorStats`]). No log text is read for a value: the
 //! logs are kept for the messages of failed assertions only.
 
-use crate::{Instance, Proc};
-use anyhow::{Context, Result, ensure};
+use crate::{Instance, InstanceError, Proc, SpawnError, WaitError};
+use mti_client::ClientError;
+use mti_emulator::SentLogError;
 use mti_schemas::RawImuSample;
+use mti_schemas::device_info::DeviceInfoError;
 use mti_schemas::stats::DriverStats;
+use mti_transport::ReceiveError;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
+use thiserror::Error;
 
 /// How long the emulator may take to create its pty link, and a stopped process to exit.
 const START_STOP_TIMEOUT: Duration = Duration::from_secs(5);
@@ -21,15 +25,90 @@ pub use mti_emulator::EmulatorStats;
 /// the emulator's own type.
 pub use mti_emulator::SentFrame as Sent;
 
+/// Why [`spawn_emulator`] has no emulator with its pty link.
+#[derive(Debug, Error)]
+pub enum EmulatorStartError {
+    /// `mti-emulator` could not be started.
+    #[error(transparent)]
+    Spawn(#[from] SpawnError),
+    /// The link did not appear within 5 s.
+    #[error("the emulator made no link at {link}: {log}")]
+    NoLink {
+        /// The link it was asked for.
+        link: PathBuf,
+        /// Its log so far.
+        log: String,
+    },
+}
+
+/// Why [`stop`] did not see a clean exit.
+#[derive(Debug, Error)]
+pub enum StopError {
+    /// It did not exit in time (or its status could not be read).
+    #[error(transparent)]
+    Wait(#[from] WaitError),
+    /// It exited with another code than 0 (`None`: killed by a signal).
+    #[error("exit {code:?}: {log}")]
+    Exit {
+        /// Its exit code.
+        code: Option<i32>,
+        /// Its log.
+        log: String,
+    },
+}
+
+/// Why a serial [`run`] failed.
+#[derive(Debug, Error)]
+pub enum RunError {
+    /// The instance could not be made.
+    #[error(transparent)]
+    Instance(#[from] InstanceError),
+    /// The emulator did not start.
+    #[error(transparent)]
+    Emulator(#[from] EmulatorStartError),
+    /// The driver did not start.
+    #[error(transparent)]
+    Spawn(#[from] SpawnError),
+    /// The client or a subscription failed.
+    #[error(transparent)]
+    Client(#[from] ClientError),
+    /// Reading `mti/imu0/device` or `mti/imu0/stats` failed.
+    #[error(transparent)]
+    Receive(#[from] ReceiveError),
+    /// The device information did not decode.
+    #[error("the driver's device information: {0}")]
+    DeviceInfo(#[source] DeviceInfoError),
+    /// The driver or the emulator did not stop cleanly.
+    #[error("stopping {process}: {source}")]
+    Stop {
+        /// `mti-driver` or `mti-emulator`.
+        process: &'static str,
+        /// Why.
+        source: StopError,
+    },
+    /// The driver sent nothing on `mti/imu0/stats`.
+    #[error("the driver sent no counters on mti/imu0/stats")]
+    NoCounters,
+    /// The driver's last counters are not those of its exit.
+    #[error("the driver's last counters are not its final ones: {0:?}")]
+    NotFinal(Box<DriverStats>),
+    /// The emulator's `--log-sent` or `--summary` file could not be read.
+    #[error(transparent)]
+    SentLog(#[from] SentLogError),
+}
+
 /// Reads the emulator's `--log-sent` file; a line that is not a whole [`Sent`] is an error
 /// naming the line.
-pub fn read_sent(path: &Path) -> Result<Vec<Sent>> {
-    Ok(mti_emulator::read_sent_log(path)?)
+pub fn read_sent(path: &Path) -> Result<Vec<Sent>, SentLogError> {
+    mti_emulator::read_sent_log(path)
 }
 
 /// Starts `mti-emulator --pty <instance dir>/tty` plus `args` in `inst`, and waits up
 /// to 5 s for the pty link to appear. Returns the emulator and the link's path.
-pub fn spawn_emulator(inst: &Instance, args: &[&str]) -> Result<(Proc, PathBuf)> {
+pub fn spawn_emulator(
+    inst: &Instance,
+    args: &[&str],
+) -> Result<(Proc, PathBuf), EmulatorStartError> {
     let link = inst.dir().join("tty");
     // the command line from the emulator's options type: `--pty=LINK`
     let options = mti_emulator::EmulatorOptions {
@@ -42,18 +121,19 @@ pub fn spawn_emulator(inst: &Instance, args: &[&str]) -> Result<(Proc, PathBuf)>
     let emulator = inst.spawn("mti-emulator", &all)?;
     let deadline = Instant::now() + START_STOP_TIMEOUT;
     while std::fs::symlink_metadata(&link).is_err() {
-        ensure!(
-            Instant::now() < deadline,
-            "the emulator made no link: {}",
-            emulator.log_text()
-        );
+        if Instant::now() >= deadline {
+            return Err(EmulatorStartError::NoLink {
+                link,
+                log: emulator.log_text(),
+            });
+        }
         std::thread::sleep(Duration::from_millis(10));
     }
     Ok((emulator, link))
 }
 
 /// Starts `mti-driver --source serial --port <link>` plus `args` in `inst`.
-pub fn spawn_driver(inst: &Instance, link: &Path, args: &[&str]) -> Result<Proc> {
+pub fn spawn_driver(inst: &Instance, link: &Path, args: &[&str]) -> Result<Proc, SpawnError> {
     let link_s = link.display().to_string();
     let mut all = vec!["--source", "serial", "--port", &link_s];
     all.extend_from_slice(args);
@@ -61,10 +141,15 @@ pub fn spawn_driver(inst: &Instance, link: &Path, args: &[&str]) -> Result<Proc>
 }
 
 /// Stops a process with SIGTERM; an error unless it exits with code 0 within 5 s.
-pub fn stop(p: &mut Proc) -> Result<()> {
+pub fn stop(p: &mut Proc) -> Result<(), StopError> {
     p.signal(libc::SIGTERM);
     let code = p.wait_exit(START_STOP_TIMEOUT)?;
-    ensure!(code == Some(0), "exit {code:?}: {}", p.log_text());
+    if code != Some(0) {
+        return Err(StopError::Exit {
+            code,
+            log: p.log_text(),
+        });
+    }
     Ok(())
 }
 
@@ -110,7 +195,7 @@ pub struct Run {
 /// In a fresh [`Instance`]: starts the emulator (`--log-sent`, `--seed`, then
 /// `setup.emulator`), subscribes to the raw samples, starts the driver on its pty, records
 /// for `setup.secs`, then stops the driver and the emulator (each must exit 0).
-pub fn run(setup: &Setup) -> Result<Run> {
+pub fn run(setup: &Setup) -> Result<Run, RunError> {
     let inst = Instance::new("")?;
     let sent = inst.dir().join("sent.jsonl");
     let summary = inst.dir().join("emulator.json");
@@ -146,7 +231,7 @@ pub fn run(setup: &Setup) -> Result<Run> {
             samples.push(*s);
         }
         if let Some(info) = device.latest()? {
-            device_info = Some(info.metadata()?);
+            device_info = Some(info.metadata().map_err(RunError::DeviceInfo)?);
         }
         // (a subscriber connects to the publisher as it receives)
         if let Some(s) = stats.latest()? {
@@ -161,22 +246,27 @@ pub fn run(setup: &Setup) -> Result<Run> {
             stall = None;
         }
     }
-    stop(&mut drv)?;
+    stop(&mut drv).map_err(|source| RunError::Stop {
+        process: "mti-driver",
+        source,
+    })?;
     // the last counters the driver sent: those of its exit
     if let Some(s) = stats.latest()? {
         last_stats = Some(s);
     }
-    let stats = last_stats.context("the driver sent no counters on mti/imu0/stats")?;
-    ensure!(
-        stats.stopped == 1,
-        "the driver's last counters are not its final ones: {stats:?}"
-    );
+    let stats = last_stats.ok_or(RunError::NoCounters)?;
+    if stats.stopped != 1 {
+        return Err(RunError::NotFinal(Box::new(stats)));
+    }
     if setup.every_published {
         while let Some(s) = sub.try_recv()? {
             samples.push(*s);
         }
     }
-    stop(&mut emulator)?;
+    stop(&mut emulator).map_err(|source| RunError::Stop {
+        process: "mti-emulator",
+        source,
+    })?;
     Ok(Run {
         samples,
         sent: read_sent(&sent)?,

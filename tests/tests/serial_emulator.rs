@@ -17,14 +17,14 @@ use std::time::Duration;
 /// Starts the emulator (seed 3, `emu` options) and the driver (`driver` options), collects
 /// the valid raw samples received for `secs`, stops both.
 fn run(emu: &[&str], driver: &[&str], secs: f64) -> Result<Run> {
-    serial::run(&serial::Setup {
+    Ok(serial::run(&serial::Setup {
         seed: 3,
         emulator: emu,
         driver,
         secs,
         every_published: false,
         stall: None,
-    })
+    })?)
 }
 
 /// Seconds measured after the estimator settled: `SERIAL_SOAK_S`, else the acceptance's 60 s.

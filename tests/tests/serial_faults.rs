@@ -38,14 +38,14 @@ fn run_stalled(
     let mut emulator = vec!["--baud", "921600"];
     emulator.extend_from_slice(emu);
     let rate_s = rate.to_string();
-    serial::run(&serial::Setup {
+    Ok(serial::run(&serial::Setup {
         seed,
         emulator: &emulator,
         driver: &["--baud", "921600", "--rate", &rate_s],
         secs,
         every_published: true,
         stall,
-    })
+    })?)
 }
 
 /// What a run showed, for the report line and the per-test checks.

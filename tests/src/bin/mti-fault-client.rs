@@ -10,15 +10,70 @@
 //! samples of each topic and keep them borrowed, then read nothing for B ms; then release them
 //! and read on. Ends on SIGINT / SIGTERM (writing the final `stats`) or after `--run-ms`.
 
-use anyhow::{Context, Result, bail};
-use mti_client::{Client, ImuSample, Received, Subscription, wait_any};
-use mti_config::{ClientConfig, ConfigFile, TransportConfig};
+use mti_client::{Client, ClientError, ImuSample, Received, Subscription, wait_any};
+use mti_config::{ClientConfig, ConfigError, ConfigFile, TransportConfig};
 use mti_schemas::names::Topic;
 use mti_schemas::time::monotonic_ns;
-use mti_tests::fault_client::{FaultRecord, StallPhase, to_line};
+use mti_tests::fault_client::{FaultRecord, RecordError, StallPhase, to_line};
 use std::io::Write;
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
+use thiserror::Error;
+
+/// Why the fault client stopped with an error.
+#[derive(Debug, Error)]
+enum FaultClientError {
+    /// A flag was given without its value.
+    #[error("{flag} needs a value")]
+    MissingValue {
+        /// The flag.
+        flag: String,
+    },
+    /// A flag's value is not a number.
+    #[error("{flag} `{value}`: {source}")]
+    BadValue {
+        /// The flag.
+        flag: String,
+        /// The value given.
+        value: String,
+        /// Why it does not parse.
+        source: std::num::ParseIntError,
+    },
+    /// An argument that is not a flag of the fault client.
+    #[error("unknown argument `{0}`")]
+    UnknownArgument(String),
+    /// `--records` was not given.
+    #[error("--records FILE is required")]
+    NoRecordsFile,
+    /// The config file or one of its sections is unusable.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The client, a subscription or a receive failed.
+    #[error(transparent)]
+    Client(#[from] ClientError),
+    /// A record did not encode.
+    #[error(transparent)]
+    Record(#[from] RecordError),
+    /// The records file could not be created.
+    #[error("creating the records file {path}: {source}")]
+    Create {
+        /// The records file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The records file could not be written.
+    #[error("writing the records file {path}: {source}")]
+    Write {
+        /// The records file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+}
+
+type Result<T, E = FaultClientError> = std::result::Result<T, E>;
 
 #[derive(Default)]
 struct Args {
@@ -34,26 +89,71 @@ fn parse() -> Result<Args> {
     let mut a = Args::default();
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
-        let mut v = || it.next().with_context(|| format!("{k} needs a value"));
+        let mut v = || {
+            it.next()
+                .ok_or_else(|| FaultClientError::MissingValue { flag: k.clone() })
+        };
         match k.as_str() {
             "--config" => a.config = Some(v()?.into()),
             "--records" => a.records = Some(v()?.into()),
-            "--stall-after-ms" => a.stall_after_ms = Some(v()?.parse()?),
-            "--stall-for-ms" => a.stall_for_ms = v()?.parse()?,
-            "--hold" => a.hold = v()?.parse()?,
-            "--run-ms" => a.run_ms = Some(v()?.parse()?),
-            other => bail!("unknown argument `{other}`"),
+            "--stall-after-ms" => a.stall_after_ms = Some(number(&k, v()?)?),
+            "--stall-for-ms" => a.stall_for_ms = number(&k, v()?)?,
+            "--hold" => a.hold = number(&k, v()?)?,
+            "--run-ms" => a.run_ms = Some(number(&k, v()?)?),
+            other => return Err(FaultClientError::UnknownArgument(other.to_owned())),
         }
     }
     Ok(a)
 }
 
-fn record(out: &mut impl Write, r: &FaultRecord) -> Result<()> {
-    writeln!(out, "{}", to_line(r)?)?;
-    Ok(())
+/// The value of `flag` as a number.
+fn number<T: std::str::FromStr<Err = std::num::ParseIntError>>(
+    flag: &str,
+    value: String,
+) -> Result<T> {
+    value.parse().map_err(|source| FaultClientError::BadValue {
+        flag: flag.to_owned(),
+        value,
+        source,
+    })
 }
 
-fn line<T: ImuSample>(out: &mut impl Write, topic: Topic, s: &Received<T>) -> Result<()> {
+/// The records file, written through a buffer flushed before each receive.
+struct Records {
+    out: std::io::BufWriter<std::fs::File>,
+    path: PathBuf,
+}
+
+impl Records {
+    fn create(path: PathBuf) -> Result<Self> {
+        let file = std::fs::File::create(&path).map_err(|source| FaultClientError::Create {
+            path: path.clone(),
+            source,
+        })?;
+        Ok(Self {
+            out: std::io::BufWriter::new(file),
+            path,
+        })
+    }
+
+    fn write_error(&self, source: std::io::Error) -> FaultClientError {
+        FaultClientError::Write {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    fn flush(&mut self) -> Result<()> {
+        self.out.flush().map_err(|e| self.write_error(e))
+    }
+}
+
+fn record(out: &mut Records, r: &FaultRecord) -> Result<()> {
+    let line = to_line(r)?;
+    writeln!(out.out, "{line}").map_err(|e| out.write_error(e))
+}
+
+fn line<T: ImuSample>(out: &mut Records, topic: Topic, s: &Received<T>) -> Result<()> {
     record(
         out,
         &FaultRecord::Sample {
@@ -69,7 +169,7 @@ fn line<T: ImuSample>(out: &mut impl Write, topic: Topic, s: &Received<T>) -> Re
     )
 }
 
-fn stats<T: ImuSample>(out: &mut impl Write, topic: Topic, sub: &Subscription<T>) -> Result<()> {
+fn stats<T: ImuSample>(out: &mut Records, topic: Topic, sub: &Subscription<T>) -> Result<()> {
     let st = sub.stats();
     record(
         out,
@@ -95,7 +195,7 @@ fn take<T: ImuSample>(
     topic: Topic,
     n: usize,
     limit: Duration,
-    out: &mut impl Write,
+    out: &mut Records,
 ) -> Result<Vec<Received<T>>> {
     let deadline = Instant::now() + limit;
     let mut held = Vec::new();
@@ -117,7 +217,7 @@ fn drain<T: ImuSample>(
     sub: &mut Subscription<T>,
     topic: Topic,
     count: &mut u64,
-    out: &mut impl Write,
+    out: &mut Records,
 ) -> Result<()> {
     while let Some(s) = sub.try_recv()? {
         line(out, topic, &s)?;
@@ -130,7 +230,12 @@ fn drain<T: ImuSample>(
     Ok(())
 }
 
-fn main() -> Result<()> {
+fn main() -> std::process::ExitCode {
+    let result = run().map_err(Box::<dyn std::error::Error + Send + Sync>::from);
+    mti_logging::exit_code("mti-fault-client", result)
+}
+
+fn run() -> Result<()> {
     let args = parse()?;
     mti_logging::init(0);
     let file = ConfigFile::load(args.config.as_deref())?;
@@ -145,10 +250,8 @@ fn main() -> Result<()> {
     let client = Client::with_config("imu0", &transport, &config)?;
     let mut raw = client.subscribe_raw()?;
     let mut filtered = client.subscribe_filtered()?;
-    let path = args.records.context("--records FILE is required")?;
-    let file = std::fs::File::create(&path)
-        .with_context(|| format!("creating the records file {}", path.display()))?;
-    let mut out = std::io::BufWriter::new(file);
+    let path = args.records.ok_or(FaultClientError::NoRecordsFile)?;
+    let mut out = Records::create(path)?;
     record(&mut out, &FaultRecord::Ready { ns: monotonic_ns() })?;
     out.flush()?;
     let started = Instant::now();
