@@ -26,16 +26,20 @@ enum Command {
     BenchRole(bench::roles::RoleArgs),
 }
 
+/// What a command failed with: the library's typed error of that command (`BenchError`,
+/// `SoakError`, `RoleError`), boxed for [`mti_logging::exit_code`].
+type Failure = Box<dyn std::error::Error + Send + Sync>;
+
 fn main() -> std::process::ExitCode {
     let cli: Cli = match mti_logging::parse_cli("mti-dev") {
         Ok(cli) => cli,
         Err(status) => return status,
     };
     mti_logging::init(cli.common.verbosity());
-    let result = match cli.command {
-        Command::Bench(a) => bench::run(&cli.common, a),
-        Command::Soak(a) => soak::run(&cli.common, a),
-        Command::BenchRole(a) => bench::roles::run(&cli.common, a),
+    let result: Result<(), Failure> = match cli.command {
+        Command::Bench(a) => bench::run(&cli.common, a).map_err(Failure::from),
+        Command::Soak(a) => soak::run(&cli.common, a).map_err(Failure::from),
+        Command::BenchRole(a) => bench::roles::run(&cli.common, a).map_err(Failure::from),
     };
     mti_logging::exit_code("mti-dev", result)
 }

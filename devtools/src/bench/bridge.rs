@@ -5,14 +5,69 @@
 //! The baseline, in the same run: a bare zenoh publisher and subscriber process
 //! (`mti-bridge bench-zenoh pub|sub`) with the same payload and publication settings.
 
-use super::iso::{Instance, sibling};
-use anyhow::{Context, Result, ensure};
+use super::iso::{Instance, InstanceError, ProcessError, SiblingError, SpawnError, sibling};
+use mti_client::ClientError;
 use mti_schemas::config::{ClientConfig, TransportConfig};
 use mti_schemas::time::monotonic_ns;
 use mti_transport::MAX_BUFFER_SIZE;
 use serde::Deserialize;
 use std::collections::HashMap;
+use std::path::PathBuf;
 use std::time::Duration;
+use thiserror::Error;
+
+/// Why the bridge figures could not be measured.
+#[derive(Debug, Error)]
+pub enum BridgeError {
+    /// No free TCP port on loopback for zenoh.
+    #[error("finding a free TCP port on 127.0.0.1: {0}")]
+    FreePort(#[source] std::io::Error),
+    /// An isolated instance could not be made.
+    #[error(transparent)]
+    Instance(#[from] InstanceError),
+    /// `mti-bridge` or `mti-driver` is not beside `mti-dev`.
+    #[error(transparent)]
+    Sibling(#[from] SiblingError),
+    /// A process could not be started.
+    #[error(transparent)]
+    Spawn(#[from] SpawnError),
+    /// A process failed or did not exit in time.
+    #[error(transparent)]
+    Process(#[from] ProcessError),
+    /// A consumer's client failed.
+    #[error("the {side} consumer: {source}")]
+    Consumer {
+        /// `local` or `far`.
+        side: &'static str,
+        /// Why.
+        source: ClientError,
+    },
+    /// A consumer thread panicked.
+    #[error("{side} consumer panicked")]
+    Panicked {
+        /// `local` or `far`.
+        side: &'static str,
+    },
+    /// Nothing crossed the bridge.
+    #[error("the far consumer received nothing")]
+    NothingReceived,
+    /// The bare zenoh subscriber's results could not be read.
+    #[error("reading {path}: {source}")]
+    ReadResults {
+        /// The results file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The bare zenoh subscriber's results are not a `ZenohRun`.
+    #[error("parsing {path}: {source}")]
+    ParseResults {
+        /// The results file.
+        path: PathBuf,
+        /// What serde said.
+        source: serde_json::Error,
+    },
+}
 
 /// What the bare zenoh subscriber writes (`mti_bridge::bench::ZenohRun`).
 #[derive(Debug, Default, Deserialize)]
@@ -58,10 +113,11 @@ pub(super) struct BridgeRun {
     pub zenoh: ZenohRun,
 }
 
-fn free_port() -> Result<u16> {
-    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
-        .local_addr()?
-        .port())
+fn free_port() -> Result<u16, BridgeError> {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .map_err(BridgeError::FreePort)
 }
 
 fn peer(role: &str, listen: u16, connect: u16) -> String {
@@ -72,7 +128,7 @@ fn peer(role: &str, listen: u16, connect: u16) -> String {
 
 /// Reads `raw` in `transport` until `count` samples or a second without one (after the
 /// first, which may take up to 30 s).
-fn consume(transport: TransportConfig, count: u64) -> Result<Side> {
+fn consume(transport: TransportConfig, count: u64) -> Result<Side, ClientError> {
     let deep = ClientConfig {
         buffer_size: MAX_BUFFER_SIZE,
         ..Default::default()
@@ -99,7 +155,7 @@ fn consume(transport: TransportConfig, count: u64) -> Result<Side> {
 }
 
 /// Runs both at `rate` Hz for `count` samples each.
-pub(super) fn run(rate: f64, count: u64) -> Result<BridgeRun> {
+pub(super) fn run(rate: f64, count: u64) -> Result<BridgeRun, BridgeError> {
     let (pa, pb, pz) = (free_port()?, free_port()?, free_port()?);
     let mut near = Instance::new(&peer("export", pa, pb))?;
     let mut far = Instance::new(&peer("import", pb, pa))?;
@@ -118,15 +174,18 @@ pub(super) fn run(rate: f64, count: u64) -> Result<BridgeRun> {
     )?;
     let timeout = Duration::from_secs_f64(count as f64 / rate + 30.0);
     near.proc(driver).wait_success(timeout)?;
-    let local = local
-        .join()
-        .map_err(|_| anyhow::anyhow!("local consumer panicked"))??;
-    let remote = remote
-        .join()
-        .map_err(|_| anyhow::anyhow!("far consumer panicked"))??;
+    let joined = |t: std::thread::JoinHandle<Result<Side, ClientError>>, side| {
+        t.join()
+            .map_err(|_| BridgeError::Panicked { side })?
+            .map_err(|source| BridgeError::Consumer { side, source })
+    };
+    let local = joined(local, "local")?;
+    let remote = joined(remote, "far")?;
     near.proc(export).ensure_running()?;
     far.proc(import).ensure_running()?;
-    ensure!(!remote.at.is_empty(), "the far consumer received nothing");
+    if remote.at.is_empty() {
+        return Err(BridgeError::NothingReceived);
+    }
 
     let mut run = BridgeRun {
         sent: count,
@@ -178,9 +237,11 @@ pub(super) fn run(rate: f64, count: u64) -> Result<BridgeRun> {
     )?;
     zc.proc(publisher).wait_success(timeout)?;
     z.proc(sub).wait_success(Duration::from_secs(10))?;
-    run.zenoh = serde_json::from_slice(
-        &std::fs::read(&out).with_context(|| format!("reading {}", out.display()))?,
-    )
-    .with_context(|| format!("parsing {}", out.display()))?;
+    let bytes = std::fs::read(&out).map_err(|source| BridgeError::ReadResults {
+        path: out.clone(),
+        source,
+    })?;
+    run.zenoh = serde_json::from_slice(&bytes)
+        .map_err(|source| BridgeError::ParseResults { path: out, source })?;
     Ok(run)
 }

@@ -3,14 +3,43 @@
 //! throughput (against a memcpy of the same bytes), and the Allan analysis of an hour at
 //! 100 Hz on six axes (against the naive O(N·m) definition at the shortest taus).
 
-use anyhow::{Context, Result};
+use mti_driver::xbus::typical::TypicalStreamError;
 use mti_driver::xbus::{FrameDecoder, MtData2};
-use mti_filter::allan::{AllanOptions, TauSpec, analyse_axis, oadev, oadev_naive};
+use mti_filter::allan::{AllanError, AllanOptions, TauSpec, analyse_axis, oadev, oadev_naive};
 use mti_filter::config::FilterConfig;
-use mti_filter::filters::{StepInput, StepOutput, build};
+use mti_filter::filters::{BuildError, StepInput, StepOutput, build};
 use mti_schemas::Algorithm;
 use std::hint::black_box;
 use std::time::Instant;
+use thiserror::Error;
+
+/// Why an in-process figure could not be measured.
+#[derive(Debug, Error)]
+pub enum InprocError {
+    /// A filter algorithm could not be built with the default configuration.
+    #[error("building {algorithm}: {source}")]
+    Build {
+        /// The algorithm.
+        algorithm: Algorithm,
+        /// Why.
+        source: BuildError,
+    },
+    /// The typical Xbus stream could not be encoded.
+    #[error(transparent)]
+    Typical(#[from] TypicalStreamError),
+    /// Frames of the typical stream did not decode.
+    #[error("{bad} test frames did not decode")]
+    Undecodable {
+        /// How many.
+        bad: u64,
+    },
+    /// The Allan analysis refused the synthetic record.
+    #[error("Allan analysis of the synthetic record: {0}")]
+    Allan(#[source] AllanError),
+    /// The averaging factors of the naive baseline could not be computed.
+    #[error("averaging factors of the synthetic record: {0}")]
+    AveragingFactors(#[source] AllanError),
+}
 
 /// A small deterministic generator of standard normal numbers (xorshift64* + Box–Muller),
 /// so the bench needs no random-number crate.
@@ -69,7 +98,7 @@ pub(super) struct FilterCost {
 }
 
 /// Filter update cost over `samples` synthetic 100 Hz samples at rest with noise.
-pub(super) fn filter_cost(samples: usize, runs: usize) -> Result<FilterCost> {
+pub(super) fn filter_cost(samples: usize, runs: usize) -> Result<FilterCost, InprocError> {
     let c = FilterConfig::default();
     let (sg, sa) = (c.gyr.noise_density * 10.0, c.acc.noise_density * 10.0);
     let mut n = Normal::new(7);
@@ -112,7 +141,10 @@ pub(super) fn filter_cost(samples: usize, runs: usize) -> Result<FilterCost> {
             algorithm: alg,
             ..FilterConfig::default()
         };
-        let mut f = build(&cfg, 100.0).with_context(|| format!("building {alg}"))?;
+        let mut f = build(&cfg, 100.0).map_err(|source| InprocError::Build {
+            algorithm: alg,
+            source,
+        })?;
         f.init(&inputs[0].gyr, &inputs[0].acc, &mut out);
         let t = best(runs, || {
             for input in &inputs {
@@ -131,7 +163,7 @@ pub(super) fn filter_cost(samples: usize, runs: usize) -> Result<FilterCost> {
 
 /// Xbus decode throughput (the driver's path: framing + `MtData2::decode_into`) and a memcpy
 /// of the same bytes, MB/s.
-pub(super) fn decode_mbps(frames: usize, runs: usize) -> Result<(f64, f64)> {
+pub(super) fn decode_mbps(frames: usize, runs: usize) -> Result<(f64, f64), InprocError> {
     let buf = mti_driver::xbus::typical::typical_stream(frames)?;
     const CHUNK: usize = 4096;
     let mut reused = MtData2::default();
@@ -151,7 +183,9 @@ pub(super) fn decode_mbps(frames: usize, runs: usize) -> Result<(f64, f64)> {
         }
         acc
     });
-    anyhow::ensure!(bad == 0, "{bad} test frames did not decode");
+    if bad != 0 {
+        return Err(InprocError::Undecodable { bad });
+    }
     let mut dst = vec![0u8; buf.len()];
     let copy = best(runs, || {
         for (d, s) in dst.chunks_mut(CHUNK).zip(buf.chunks(CHUNK)) {
@@ -178,7 +212,7 @@ pub(super) struct AllanTimes {
 }
 
 /// Times the Allan analysis (best of `runs`).
-pub(super) fn allan(samples: usize, runs: usize) -> Result<AllanTimes> {
+pub(super) fn allan(samples: usize, runs: usize) -> Result<AllanTimes, InprocError> {
     let fs: f64 = 100.0;
     let mut n = Normal::new(11);
     let axes: Vec<Vec<f64>> = (0..6)
@@ -216,9 +250,10 @@ pub(super) fn allan(samples: usize, runs: usize) -> Result<AllanTimes> {
         k
     });
     if let Some(e) = err {
-        return Err(e).context("Allan analysis of the synthetic record");
+        return Err(InprocError::Allan(e));
     }
-    let ms: Vec<usize> = mti_filter::allan::averaging_factors(&spec, samples, fs)?
+    let ms: Vec<usize> = mti_filter::allan::averaging_factors(&spec, samples, fs)
+        .map_err(InprocError::AveragingFactors)?
         .into_iter()
         .filter(|&m| m <= 10)
         .collect();

@@ -2,12 +2,138 @@
 //! config file naming them), the child processes of that phase, and what `/proc` says about
 //! them. Everything is removed when the instance is dropped.
 
-use anyhow::{Context, Result, bail};
 use mti_schemas::config::TransportConfig;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
+use thiserror::Error;
+
+/// Why an [`Instance`] could not be made.
+#[derive(Debug, Error)]
+pub enum InstanceError {
+    /// Its folder could not be created.
+    #[error("creating {path}: {source}")]
+    CreateDir {
+        /// The folder.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// Its config file could not be written.
+    #[error("writing {path}: {source}")]
+    WriteConfig {
+        /// The config file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+}
+
+/// Why [`Instance::spawn`] could not start a child.
+#[derive(Debug, Error)]
+pub enum SpawnError {
+    /// Its log file could not be created (or its handle duplicated for stdout).
+    #[error("creating {path}: {source}")]
+    Log {
+        /// The log file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The program could not be started.
+    #[error("starting {program}: {source}")]
+    Start {
+        /// The program.
+        program: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+}
+
+/// A child of a benchmark phase that failed, or did not exit in time.
+#[derive(Debug, Error)]
+pub enum ProcessError {
+    /// Its status could not be read.
+    #[error("waiting for {name}: {source}")]
+    Wait {
+        /// The child's program name.
+        name: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// It exited with a failure.
+    #[error("{name} exited with {status}: {log}")]
+    Failed {
+        /// The child's program name.
+        name: String,
+        /// Its exit status.
+        status: ExitStatus,
+        /// The last lines of its log.
+        log: String,
+    },
+    /// It was still running when it should have exited.
+    #[error("{name} still running after {timeout:?}: {log}")]
+    StillRunning {
+        /// The child's program name.
+        name: String,
+        /// How long it was given.
+        timeout: Duration,
+        /// The last lines of its log.
+        log: String,
+    },
+}
+
+/// Why a binary beside `mti-dev` could not be found.
+#[derive(Debug, Error)]
+pub enum SiblingError {
+    /// The running executable is unknown.
+    #[error("locating the mti-dev executable: {0}")]
+    CurrentExe(#[source] std::io::Error),
+    /// The binary is not there.
+    #[error(
+        "{name} not found beside {exe} (build: cargo build --release -p mti-devtools -p mti-driver -p mti-filter -p mti-bridge)"
+    )]
+    NotFound {
+        /// The binary's name.
+        name: String,
+        /// The running `mti-dev`.
+        exe: PathBuf,
+    },
+}
+
+/// Why a process's CPU time or memory could not be read from `/proc`.
+#[derive(Debug, Error)]
+pub enum ProcReadError {
+    /// The file could not be read (the process is gone).
+    #[error("reading {path}: {source}")]
+    Read {
+        /// The `/proc` file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The file does not have the expected form.
+    #[error("{what} {path}")]
+    Malformed {
+        /// The `/proc` file.
+        path: PathBuf,
+        /// What is wrong with it: `malformed`, `short`, `no VmRSS in`.
+        what: &'static str,
+    },
+}
+
+/// Why a process could not be restricted to some CPUs.
+#[derive(Debug, Error)]
+#[error("sched_setaffinity({pid}, {cpus:?}): {source}")]
+pub struct PinError {
+    /// The process (0: the calling thread).
+    pub pid: u32,
+    /// The CPUs asked for.
+    pub cpus: Vec<usize>,
+    /// The OS error.
+    pub source: std::io::Error,
+}
 
 static COUNTER: AtomicU32 = AtomicU32::new(0);
 
@@ -25,11 +151,14 @@ pub(crate) struct Instance {
 impl Instance {
     /// A fresh instance under the system's temporary folder; `extra_toml` is appended to its
     /// config file.
-    pub(crate) fn new(extra_toml: &str) -> Result<Self> {
+    pub(crate) fn new(extra_toml: &str) -> Result<Self, InstanceError> {
         let n = COUNTER.fetch_add(1, Ordering::Relaxed);
         let pid = std::process::id();
         let dir = std::env::temp_dir().join(format!("mti-bench-{pid}-{n}"));
-        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        std::fs::create_dir_all(&dir).map_err(|source| InstanceError::CreateDir {
+            path: dir.clone(),
+            source,
+        })?;
         let transport = TransportConfig {
             prefix: format!("mtib{pid}x{n}_"),
             root_path: format!("{}/", dir.join("iox2").display()),
@@ -42,7 +171,10 @@ impl Instance {
                 transport.prefix, transport.root_path
             ),
         )
-        .with_context(|| format!("writing {}", config_path.display()))?;
+        .map_err(|source| InstanceError::WriteConfig {
+            path: config_path.clone(),
+            source,
+        })?;
         Ok(Self {
             transport,
             config_path,
@@ -58,23 +190,30 @@ impl Instance {
 
     /// Starts `program` with `--config <this instance>` followed by `args`; its output goes
     /// to a log file in the instance's folder. Returns its index for [`Self::proc`].
-    pub(crate) fn spawn(&mut self, program: &Path, args: &[&str]) -> Result<usize> {
+    pub(crate) fn spawn(&mut self, program: &Path, args: &[&str]) -> Result<usize, SpawnError> {
         let name = program
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_else(|| "child".to_owned());
         let log = self.dir.join(format!("{name}-{}.log", self.children.len()));
-        let file =
-            std::fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
+        let log_error = |source: std::io::Error| SpawnError::Log {
+            path: log.clone(),
+            source,
+        };
+        let file = std::fs::File::create(&log).map_err(log_error)?;
+        let stdout = file.try_clone().map_err(log_error)?;
         let child = Command::new(program)
             .arg("--config")
             .arg(&self.config_path)
             .args(args)
             .stdin(Stdio::null())
-            .stdout(file.try_clone()?)
+            .stdout(stdout)
             .stderr(file)
             .spawn()
-            .with_context(|| format!("starting {}", program.display()))?;
+            .map_err(|source| SpawnError::Start {
+                program: program.to_owned(),
+                source,
+            })?;
         self.children.push(Proc {
             child: Some(child),
             log,
@@ -129,41 +268,59 @@ impl Proc {
 
     /// Waits up to `timeout` for it to exit by itself; an error names the process, its exit
     /// status and the end of its log if it failed or did not exit.
-    pub(crate) fn wait_success(&mut self, timeout: Duration) -> Result<()> {
+    pub(crate) fn wait_success(&mut self, timeout: Duration) -> Result<(), ProcessError> {
         let deadline = Instant::now() + timeout;
-        let Some(child) = self.child.as_mut() else {
-            return Ok(());
-        };
         loop {
-            if let Some(status) = child.try_wait()? {
-                self.child = None;
-                if !status.success() {
-                    bail!("{} exited with {status}: {}", self.name, self.log_tail());
-                }
+            let Some(status) = self.try_wait()? else {
                 return Ok(());
+            };
+            if let Some(status) = status {
+                return self.check_status(status);
             }
             if Instant::now() >= deadline {
-                bail!(
-                    "{} still running after {timeout:?}: {}",
-                    self.name,
-                    self.log_tail()
-                );
+                return Err(ProcessError::StillRunning {
+                    name: self.name.clone(),
+                    timeout,
+                    log: self.log_tail(),
+                });
             }
             std::thread::sleep(Duration::from_millis(2));
         }
     }
 
     /// Fails if the process has exited with a failure (a clean exit is fine).
-    pub(crate) fn ensure_running(&mut self) -> Result<()> {
-        if let Some(child) = self.child.as_mut()
-            && let Some(status) = child.try_wait()?
-        {
-            self.child = None;
-            if !status.success() {
-                bail!("{} exited with {status}: {}", self.name, self.log_tail());
-            }
+    pub(crate) fn ensure_running(&mut self) -> Result<(), ProcessError> {
+        match self.try_wait()? {
+            Some(Some(status)) => self.check_status(status),
+            _ => Ok(()),
         }
-        Ok(())
+    }
+
+    /// `None` once reaped; else its exit status if it has exited (it is reaped then).
+    fn try_wait(&mut self) -> Result<Option<Option<ExitStatus>>, ProcessError> {
+        let Some(child) = self.child.as_mut() else {
+            return Ok(None);
+        };
+        let status = child.try_wait().map_err(|source| ProcessError::Wait {
+            name: self.name.clone(),
+            source,
+        })?;
+        if status.is_some() {
+            self.child = None;
+        }
+        Ok(Some(status))
+    }
+
+    /// An error naming the process and the end of its log unless `status` is a success.
+    fn check_status(&self, status: ExitStatus) -> Result<(), ProcessError> {
+        if status.success() {
+            return Ok(());
+        }
+        Err(ProcessError::Failed {
+            name: self.name.clone(),
+            status,
+            log: self.log_tail(),
+        })
     }
 
     /// The last lines of its log.
@@ -195,22 +352,27 @@ impl Proc {
 }
 
 /// A binary beside the running `mti-dev`.
-pub(crate) fn sibling(name: &str) -> Result<PathBuf> {
-    let exe = std::env::current_exe().context("locating the mti-dev executable")?;
+pub(crate) fn sibling(name: &str) -> Result<PathBuf, SiblingError> {
+    let exe = current_exe()?;
     let dir = exe.parent().unwrap_or(Path::new("."));
     let path = dir.join(name);
     if !path.exists() {
-        bail!(
-            "{name} not found beside {} (build: cargo build --release -p mti-devtools -p mti-driver -p mti-filter -p mti-bridge)",
-            exe.display()
-        );
+        return Err(SiblingError::NotFound {
+            name: name.to_owned(),
+            exe,
+        });
     }
     Ok(path)
 }
 
+/// The running `mti-dev` (which the baseline roles re-execute).
+pub(crate) fn current_exe() -> Result<PathBuf, SiblingError> {
+    std::env::current_exe().map_err(SiblingError::CurrentExe)
+}
+
 /// CPU time a process has used, ns: the sum of `/proc/<pid>/task/*/schedstat` (ns precision);
 /// `utime + stime` of `/proc/<pid>/stat` (tick precision) where schedstat is missing.
-pub(crate) fn cpu_ns(pid: u32) -> Result<u64> {
+pub(crate) fn cpu_ns(pid: u32) -> Result<u64, ProcReadError> {
     let mut total = 0u64;
     let mut found = false;
     if let Ok(rd) = std::fs::read_dir(format!("/proc/{pid}/task")) {
@@ -229,17 +391,24 @@ pub(crate) fn cpu_ns(pid: u32) -> Result<u64> {
     if found {
         return Ok(total);
     }
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat"))
-        .with_context(|| format!("reading /proc/{pid}/stat"))?;
+    let path = PathBuf::from(format!("/proc/{pid}/stat"));
+    let stat = std::fs::read_to_string(&path).map_err(|source| ProcReadError::Read {
+        path: path.clone(),
+        source,
+    })?;
+    let malformed = |what| ProcReadError::Malformed {
+        path: path.clone(),
+        what,
+    };
     let rest = stat
         .rsplit_once(')')
         .map(|(_, r)| r)
-        .context("malformed /proc/<pid>/stat")?;
+        .ok_or_else(|| malformed("malformed"))?;
     let fields: Vec<&str> = rest.split_whitespace().collect();
     // fields[0] is the state (field 3); utime and stime are fields 14 and 15.
     let ticks: u64 = fields
         .get(11..13)
-        .context("short /proc/<pid>/stat")?
+        .ok_or_else(|| malformed("short"))?
         .iter()
         .map(|v| v.parse::<u64>().unwrap_or(0))
         .sum();
@@ -249,15 +418,21 @@ pub(crate) fn cpu_ns(pid: u32) -> Result<u64> {
 }
 
 /// Resident memory of a process, MiB (`VmRSS` of `/proc/<pid>/status`).
-pub(crate) fn rss_mib(pid: u32) -> Result<f64> {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status"))
-        .with_context(|| format!("reading /proc/{pid}/status"))?;
+pub(crate) fn rss_mib(pid: u32) -> Result<f64, ProcReadError> {
+    let path = PathBuf::from(format!("/proc/{pid}/status"));
+    let status = std::fs::read_to_string(&path).map_err(|source| ProcReadError::Read {
+        path: path.clone(),
+        source,
+    })?;
     let kib = status
         .lines()
         .find_map(|l| l.strip_prefix("VmRSS:"))
         .and_then(|v| v.split_whitespace().next())
         .and_then(|v| v.parse::<f64>().ok())
-        .context("no VmRSS in /proc/<pid>/status")?;
+        .ok_or(ProcReadError::Malformed {
+            path,
+            what: "no VmRSS in",
+        })?;
     Ok(kib / 1024.0)
 }
 
@@ -276,7 +451,7 @@ pub(crate) fn allowed_cpus() -> Vec<usize> {
 }
 
 /// Restricts process `pid` (0: this process' calling thread) to `cpus`.
-pub(crate) fn pin(pid: u32, cpus: &[usize]) -> Result<()> {
+pub(crate) fn pin(pid: u32, cpus: &[usize]) -> Result<(), PinError> {
     // SAFETY: a zeroed cpu_set_t is a valid empty set; CPU_SET stays within CPU_SETSIZE;
     // sched_setaffinity only reads it.
     let rc = unsafe {
@@ -291,10 +466,11 @@ pub(crate) fn pin(pid: u32, cpus: &[usize]) -> Result<()> {
         )
     };
     if rc != 0 {
-        bail!(
-            "sched_setaffinity({pid}, {cpus:?}): {}",
-            std::io::Error::last_os_error()
-        );
+        return Err(PinError {
+            pid,
+            cpus: cpus.to_vec(),
+            source: std::io::Error::last_os_error(),
+        });
     }
     Ok(())
 }

@@ -27,17 +27,86 @@
 
 mod bridge;
 mod inproc;
-pub(crate) mod iso;
+pub mod iso;
 mod pipeline;
 pub mod roles;
 
-use anyhow::{Result, ensure};
+pub use bridge::BridgeError;
+pub use inproc::InprocError;
+pub use pipeline::PipelineError;
+
 use clap::{Args, ValueEnum};
 use mti_logging::Common;
+use mti_schemas::config::ConfigError;
 use pipeline::{Kind, Latency, Wake, pct};
 use serde::Serialize;
 use std::io::Write;
 use std::time::Duration;
+use thiserror::Error;
+
+/// Why `mti-dev bench` stopped without its figures.
+#[derive(Debug, Error)]
+pub enum BenchError {
+    /// `--rate` is out of range.
+    #[error(transparent)]
+    Range(#[from] ConfigError),
+    /// `--samples` is below 100.
+    #[error("--samples must be at least 100")]
+    TooFewSamples {
+        /// The value given.
+        samples: u64,
+    },
+    /// An in-process figure failed.
+    #[error(transparent)]
+    Inproc(#[from] InprocError),
+    /// A multi-process run failed.
+    #[error(transparent)]
+    Pipeline(#[from] PipelineError),
+    /// The bridge run failed.
+    #[error(transparent)]
+    Bridge(#[from] BridgeError),
+    /// The recording's instance could not be made.
+    #[error(transparent)]
+    Instance(#[from] iso::InstanceError),
+    /// A latency run lost more than 1 % of its samples.
+    #[error("{pipeline} {wake}: only {received} of {sent} samples arrived")]
+    TooFewArrived {
+        /// The pipeline (`Mti`, `Iox`, `Uds`).
+        pipeline: &'static str,
+        /// How it woke (`Event`, `Spin`).
+        wake: &'static str,
+        /// Samples received.
+        received: u64,
+        /// Samples published.
+        sent: u64,
+    },
+    /// No filtered sample arrived during a CPU run.
+    #[error("no filtered sample arrived at {rate_hz} Hz")]
+    NoSamples {
+        /// The driver's rate, Hz.
+        rate_hz: f64,
+    },
+    /// The mti pipeline lost samples of the lossless replay.
+    #[error("replay lost samples: received {received} of {expected}, {missed} missed")]
+    ReplayLost {
+        /// Samples received.
+        received: u64,
+        /// Samples recorded.
+        expected: u64,
+        /// Samples the subscription counted missed.
+        missed: u64,
+    },
+    /// The bare iceoryx2 pipeline lost samples of the lossless replay.
+    #[error("bare replay lost samples: received {received} of {expected}")]
+    BareReplayLost {
+        /// Samples received.
+        received: u64,
+        /// Samples sent.
+        expected: u64,
+    },
+}
+
+type Result<T, E = BenchError> = std::result::Result<T, E>;
 
 /// `mti-dev bench` options.
 #[derive(Debug, Args)]
@@ -159,7 +228,9 @@ pub fn run(_common: &Common, args: BenchArgs) -> Result<()> {
         let count = args
             .samples
             .unwrap_or(if args.quick { 4_000 } else { 100_000 });
-        ensure!(count >= 100, "--samples must be at least 100");
+        if count < 100 {
+            return Err(BenchError::TooFewSamples { samples: count });
+        }
         latency_figures(&mut out, args.rate, count)?;
     }
     if want(Group::Cpu) {
@@ -172,7 +243,9 @@ pub fn run(_common: &Common, args: BenchArgs) -> Result<()> {
         let count = args
             .samples
             .unwrap_or(if args.quick { 4_000 } else { 60_000 });
-        ensure!(count >= 100, "--samples must be at least 100");
+        if count < 100 {
+            return Err(BenchError::TooFewSamples { samples: count });
+        }
         bridge_figures(&mut out, args.rate, count)?;
     }
     tracing::info!(figures = out.figures.len(), "bench done");
@@ -226,12 +299,14 @@ fn latency_figures(out: &mut Out, rate: f64, count: u64) -> Result<()> {
     let run = |kind, wake, round| -> Result<Latency> {
         tracing::info!(?kind, ?wake, rate, samples = total, round, "latency run");
         let lat = pipeline::latency(kind, wake, rate, total, warm)?;
-        ensure!(
-            lat.e2e.len() as f64 >= per_round as f64 * 0.99,
-            "{kind:?} {wake:?}: only {} of {} samples arrived",
-            lat.received,
-            lat.sent
-        );
+        if (lat.e2e.len() as f64) < per_round as f64 * 0.99 {
+            return Err(BenchError::TooFewArrived {
+                pipeline: kind.name(),
+                wake: wake.name(),
+                received: lat.received,
+                sent: lat.sent,
+            });
+        }
         if lat.received < lat.sent {
             tracing::warn!(
                 ?kind,
@@ -370,7 +445,9 @@ fn cpu_figures(out: &mut Out, quick: bool) -> Result<()> {
         tracing::info!(rate, ?window, "CPU and memory");
         let m = pipeline::cpu(Kind::Mti, rate, window)?;
         let b = pipeline::cpu(Kind::Iox, rate, window)?;
-        ensure!(m.received > 0, "no filtered sample arrived at {rate} Hz");
+        if m.received == 0 {
+            return Err(BenchError::NoSamples { rate_hz: rate });
+        }
         let hz = rate as u32;
         out.add(
             &format!("cpu_driver_{hz}hz"),
@@ -413,17 +490,19 @@ fn replay_figures(out: &mut Out, quick: bool) -> Result<()> {
     tracing::info!(samples = expected, "replay at full speed");
     let m = pipeline::replay(Kind::Mti, &file, expected)?;
     let b = pipeline::replay(Kind::Iox, &file, expected)?;
-    ensure!(
-        m.received == expected && m.missed == 0,
-        "replay lost samples: received {} of {expected}, {} missed",
-        m.received,
-        m.missed
-    );
-    ensure!(
-        b.received == expected && b.missed == 0,
-        "bare replay lost samples: received {} of {expected}",
-        b.received
-    );
+    if m.received != expected || m.missed != 0 {
+        return Err(BenchError::ReplayLost {
+            received: m.received,
+            expected,
+            missed: m.missed,
+        });
+    }
+    if b.received != expected || b.missed != 0 {
+        return Err(BenchError::BareReplayLost {
+            received: b.received,
+            expected,
+        });
+    }
     let rate = |r: &pipeline::Replay| (r.received.saturating_sub(1)) as f64 / r.span_s.max(1e-9);
     out.add(
         "replay_throughput",

@@ -3,18 +3,87 @@
 //! Unix datagram sockets, publisher and relay being `mti-dev bench-role` processes), each on its
 //! own isolated iceoryx2 instance.
 
-use super::iso::{Instance, cpu_ns, rss_mib, sibling};
-use super::roles::{self, HOP1, HOP2, UDS_FILTERED, get_u64};
-use anyhow::{Context, Result, bail, ensure};
+use super::iso::{
+    Instance, InstanceError, PinError, ProcReadError, ProcessError, SiblingError, SpawnError,
+    cpu_ns, current_exe, rss_mib, sibling,
+};
+use super::roles::{self, HOP1, HOP2, IoxError, UDS_FILTERED, UdsError, get_u64};
 use iceoryx2::prelude::*;
-use mti_client::Client;
+use mti_client::{Client, ClientError};
 use mti_schemas::config::ClientConfig;
 use mti_schemas::names::Topic;
 use mti_schemas::time::monotonic_ns;
 use mti_schemas::{FilteredImuSample, RawImuSample};
-use mti_transport::{Delivery, create_node, iceoryx_config, open_topic};
+use mti_transport::{Delivery, OpenError, TransportError, create_node, iceoryx_config, open_topic};
 use std::os::unix::net::UnixDatagram;
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
+use thiserror::Error;
+
+/// Why a latency, CPU or replay run of a pipeline failed.
+#[derive(Debug, Error)]
+pub enum PipelineError {
+    /// The run's isolated instance could not be made.
+    #[error(transparent)]
+    Instance(#[from] InstanceError),
+    /// A binary beside `mti-dev` is missing.
+    #[error(transparent)]
+    Sibling(#[from] SiblingError),
+    /// A process could not be started.
+    #[error(transparent)]
+    Spawn(#[from] SpawnError),
+    /// A process failed or did not exit in time.
+    #[error(transparent)]
+    Process(#[from] ProcessError),
+    /// A process's CPU time or memory could not be read.
+    #[error(transparent)]
+    ProcRead(#[from] ProcReadError),
+    /// The busy-poll processes could not be pinned to their CPUs.
+    #[error(transparent)]
+    Pin(#[from] PinError),
+    /// The mti client or its subscription failed.
+    #[error(transparent)]
+    Client(#[from] ClientError),
+    /// The `[transport]` section makes no iceoryx2 instance.
+    #[error(transparent)]
+    Config(#[from] mti_transport::InstanceError),
+    /// The probe's node could not be created.
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    /// The probe could not open a topic of the mti pipeline.
+    #[error(transparent)]
+    Open(#[from] OpenError),
+    /// A bare iceoryx2 operation of the receiver failed.
+    #[error(transparent)]
+    Iox(#[from] IoxError),
+    /// A socket operation of the receiver failed.
+    #[error(transparent)]
+    Uds(#[from] UdsError),
+    /// No subscriber (the relay or filter) appeared on a service within 10 s.
+    #[error("no subscriber after 10 s: {log}")]
+    NoSubscriber {
+        /// The end of the relay's (filter's) log.
+        log: String,
+    },
+    /// No publisher (the relay or filter) appeared on a service within 10 s.
+    #[error("no publisher after 10 s: {log}")]
+    NoPublisher {
+        /// The end of the relay's (filter's) log.
+        log: String,
+    },
+    /// The socket relay did not bind its socket within 10 s.
+    #[error("the relay did not bind {path}")]
+    NotBound {
+        /// The relay's socket.
+        path: PathBuf,
+    },
+    /// The socket pipeline has no CPU figure.
+    #[error("no CPU figure for the socket pipeline")]
+    NoSocketCpu,
+    /// The socket pipeline has no replay.
+    #[error("no replay through the socket pipeline")]
+    NoSocketReplay,
+}
 
 /// The three pipelines.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -27,6 +96,17 @@ pub(super) enum Kind {
     Uds,
 }
 
+impl Kind {
+    /// Its name in messages: `Mti`, `Iox`, `Uds`.
+    pub(super) fn name(self) -> &'static str {
+        match self {
+            Kind::Mti => "Mti",
+            Kind::Iox => "Iox",
+            Kind::Uds => "Uds",
+        }
+    }
+}
+
 /// How the relay and the receiver wait.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(super) enum Wake {
@@ -34,6 +114,16 @@ pub(super) enum Wake {
     Event,
     /// Spin.
     Spin,
+}
+
+impl Wake {
+    /// Its name in messages: `Event`, `Spin`.
+    pub(super) fn name(self) -> &'static str {
+        match self {
+            Wake::Event => "Event",
+            Wake::Spin => "Spin",
+        }
+    }
 }
 
 /// Per-sample times of a latency run, ns: end to end, first hop (publish → relay's publish),
@@ -135,7 +225,7 @@ struct Pinning {
 
 impl Pinning {
     /// Pins `relay` and this thread apart, if busy polling and there are two CPUs.
-    fn apply(wake: Wake, relay: u32) -> Result<Option<Self>> {
+    fn apply(wake: Wake, relay: u32) -> Result<Option<Self>, PipelineError> {
         let cpus = super::iso::allowed_cpus();
         if wake != Wake::Spin || cpus.len() < 2 {
             return Ok(None);
@@ -146,7 +236,7 @@ impl Pinning {
     }
 
     /// Lets a process started from this (pinned) thread run on every CPU again.
-    fn unpin(pinning: &Option<Self>, pid: u32) -> Result<()> {
+    fn unpin(pinning: &Option<Self>, pid: u32) -> Result<(), PinError> {
         match pinning {
             Some(p) => super::iso::pin(pid, &p.saved),
             None => Ok(()),
@@ -173,15 +263,15 @@ fn wait_subscribers<T: std::fmt::Debug + ZeroCopySend + 'static>(
     n: usize,
     inst: &mut Instance,
     child: usize,
-) -> Result<()> {
+) -> Result<(), PipelineError> {
     let deadline = Instant::now() + Duration::from_secs(10);
     while data.dynamic_config().number_of_subscribers() < n {
         inst.proc(child).ensure_running()?;
-        ensure!(
-            Instant::now() < deadline,
-            "no subscriber after 10 s: {}",
-            inst.proc(child).log_tail()
-        );
+        if Instant::now() >= deadline {
+            return Err(PipelineError::NoSubscriber {
+                log: inst.proc(child).log_tail(),
+            });
+        }
         std::thread::sleep(Duration::from_millis(5));
     }
     Ok(())
@@ -213,22 +303,28 @@ fn wait_publisher<T: std::fmt::Debug + ZeroCopySend + 'static>(
     >,
     inst: &mut Instance,
     child: usize,
-) -> Result<()> {
+) -> Result<(), PipelineError> {
     let deadline = Instant::now() + Duration::from_secs(10);
     while data.dynamic_config().number_of_publishers() < 1 {
         inst.proc(child).ensure_running()?;
-        ensure!(
-            Instant::now() < deadline,
-            "no publisher after 10 s: {}",
-            inst.proc(child).log_tail()
-        );
+        if Instant::now() >= deadline {
+            return Err(PipelineError::NoPublisher {
+                log: inst.proc(child).log_tail(),
+            });
+        }
         std::thread::sleep(Duration::from_millis(2));
     }
     Ok(())
 }
 
 /// End-to-end latency of `count` samples (the first `warm` not kept) at `rate` Hz.
-pub(super) fn latency(kind: Kind, wake: Wake, rate: f64, count: u64, warm: u64) -> Result<Latency> {
+pub(super) fn latency(
+    kind: Kind,
+    wake: Wake,
+    rate: f64,
+    count: u64,
+    warm: u64,
+) -> Result<Latency, PipelineError> {
     match kind {
         Kind::Mti => mti_latency(wake, rate, count, warm),
         Kind::Iox => iox_latency(wake, rate, count, warm),
@@ -247,7 +343,7 @@ struct MtiPipeline {
 }
 
 impl MtiPipeline {
-    fn start(wake: Wake, delivery: Delivery) -> Result<Self> {
+    fn start(wake: Wake, delivery: Delivery) -> Result<Self, PipelineError> {
         let lossless = delivery == Delivery::Lossless;
         let mut inst = Instance::new(&instance_toml(wake, delivery))?;
         let config = ClientConfig {
@@ -283,7 +379,7 @@ impl MtiPipeline {
     }
 
     /// Receives into `c` until it is complete or nothing arrived for [`IDLE`].
-    fn receive(&mut self, c: &mut Collector) -> Result<()> {
+    fn receive(&mut self, c: &mut Collector) -> Result<(), PipelineError> {
         let mut last = Instant::now();
         while !c.done() {
             match self.sub.recv_timeout(Duration::from_millis(100))? {
@@ -300,7 +396,7 @@ impl MtiPipeline {
     }
 }
 
-fn mti_latency(wake: Wake, rate: f64, count: u64, warm: u64) -> Result<Latency> {
+fn mti_latency(wake: Wake, rate: f64, count: u64, warm: u64) -> Result<Latency, PipelineError> {
     let mut p = MtiPipeline::start(wake, Delivery::RealTime)?;
     let pinning = Pinning::apply(wake, p.inst.proc(p.filter).pid())?;
     let (rate_s, count_s) = (rate.to_string(), count.to_string());
@@ -316,6 +412,9 @@ fn mti_latency(wake: Wake, rate: f64, count: u64, warm: u64) -> Result<Latency> 
     Ok(c.lat)
 }
 
+/// A filtered-sized sample received over bare iceoryx2.
+type FilteredSample = iceoryx2::sample::Sample<mti_transport::Ipc, FilteredImuSample, ()>;
+
 /// The bare iceoryx2 receiving end in this process.
 struct IoxReceiver {
     _node: Node<mti_transport::Ipc>,
@@ -326,7 +425,7 @@ struct IoxReceiver {
 }
 
 impl IoxReceiver {
-    fn new(inst: &Instance, buffer: usize) -> Result<Self> {
+    fn new(inst: &Instance, buffer: usize) -> Result<Self, PipelineError> {
         let node = create_node(&iceoryx_config(&inst.transport)?, "bench-sub")?;
         let hop1 = roles::hop::<RawImuSample>(&node, HOP1)?;
         let hop2 = roles::hop::<FilteredImuSample>(&node, HOP2)?;
@@ -335,12 +434,18 @@ impl IoxReceiver {
             .subscriber_builder()
             .buffer_size(buffer)
             .create()
-            .context("create subscriber")?;
-        let listener = hop2
-            .event
-            .listener_builder()
-            .create()
-            .context("create listener")?;
+            .map_err(|source| IoxError::Subscriber {
+                service: hop2.name.clone(),
+                source,
+            })?;
+        let listener =
+            hop2.event
+                .listener_builder()
+                .create()
+                .map_err(|source| IoxError::Listener {
+                    service: hop2.name.clone(),
+                    source,
+                })?;
         Ok(Self {
             _node: node,
             sub,
@@ -351,18 +456,37 @@ impl IoxReceiver {
     }
 
     /// Waits for the relay's publisher and attaches to its connection.
-    fn attach(&self, inst: &mut Instance, relay: usize) -> Result<()> {
+    fn attach(&self, inst: &mut Instance, relay: usize) -> Result<(), PipelineError> {
         wait_publisher(&self.hop2.data, inst, relay)?;
-        let _ = self.sub.receive().context("receive")?;
+        let _ = self.try_receive()?;
         Ok(())
+    }
+
+    /// The next queued sample, if one is.
+    fn try_receive(&self) -> Result<Option<FilteredSample>, IoxError> {
+        self.sub.receive().map_err(|source| IoxError::Receive {
+            service: self.hop2.name.clone(),
+            source,
+        })
+    }
+
+    /// Sleeps on the event of `filtered` for up to `timeout`.
+    fn wait(&self, timeout: Duration) -> Result<(), IoxError> {
+        self.listener
+            .timed_wait(|_| {}, timeout)
+            .map(drop)
+            .map_err(|source| IoxError::Wait {
+                service: self.hop2.name.clone(),
+                source,
+            })
     }
 
     /// Receives into `c` as the client does: take what is queued, else sleep on the event
     /// (or spin).
-    fn receive(&self, c: &mut Collector, wake: Wake) -> Result<()> {
+    fn receive(&self, c: &mut Collector, wake: Wake) -> Result<(), PipelineError> {
         let mut last = Instant::now();
         while !c.done() {
-            let got = self.sub.receive().context("receive")?;
+            let got = self.try_receive()?;
             if let Some(s) = got {
                 let now = monotonic_ns();
                 let f = s.payload();
@@ -371,11 +495,7 @@ impl IoxReceiver {
                 continue;
             }
             match wake {
-                Wake::Event => {
-                    self.listener
-                        .timed_wait(|_| {}, Duration::from_millis(100))
-                        .context("wait")?;
-                }
+                Wake::Event => self.wait(Duration::from_millis(100))?,
                 Wake::Spin => std::hint::spin_loop(),
             }
             if last.elapsed() > IDLE {
@@ -395,10 +515,10 @@ fn role_args<'a>(role: &'a str, wake: Wake, extra: &[&'a str]) -> Vec<&'a str> {
     v
 }
 
-fn iox_latency(wake: Wake, rate: f64, count: u64, warm: u64) -> Result<Latency> {
+fn iox_latency(wake: Wake, rate: f64, count: u64, warm: u64) -> Result<Latency, PipelineError> {
     let mut inst = Instance::new("")?;
     let rx = IoxReceiver::new(&inst, ClientConfig::default().buffer_size)?;
-    let mti = std::env::current_exe().context("locating the mti-dev executable")?;
+    let mti = current_exe()?;
     let relay = inst.spawn(&mti, &role_args("iox-relay", wake, &[]))?;
     wait_subscribers(&rx.hop1.data, 1, &mut inst, relay)?;
     rx.attach(&mut inst, relay)?;
@@ -420,13 +540,15 @@ fn iox_latency(wake: Wake, rate: f64, count: u64, warm: u64) -> Result<Latency> 
     Ok(c.lat)
 }
 
-fn uds_latency(wake: Wake, rate: f64, count: u64, warm: u64) -> Result<Latency> {
+fn uds_latency(wake: Wake, rate: f64, count: u64, warm: u64) -> Result<Latency, PipelineError> {
     let mut inst = Instance::new("")?;
     let recv_path = inst.dir().join("recv.sock");
     let relay_path = inst.dir().join("relay.sock");
-    let sock = UnixDatagram::bind(&recv_path)
-        .with_context(|| format!("binding {}", recv_path.display()))?;
-    let mti = std::env::current_exe().context("locating the mti-dev executable")?;
+    let sock = UnixDatagram::bind(&recv_path).map_err(|source| UdsError::Bind {
+        path: recv_path.clone(),
+        source,
+    })?;
+    let mti = current_exe()?;
     let (bind_s, to_s) = (
         relay_path.display().to_string(),
         recv_path.display().to_string(),
@@ -438,7 +560,9 @@ fn uds_latency(wake: Wake, rate: f64, count: u64, warm: u64) -> Result<Latency> 
     let deadline = Instant::now() + Duration::from_secs(10);
     while !relay_path.exists() {
         inst.proc(relay).ensure_running()?;
-        ensure!(Instant::now() < deadline, "the relay did not bind");
+        if Instant::now() >= deadline {
+            return Err(PipelineError::NotBound { path: relay_path });
+        }
         std::thread::sleep(Duration::from_millis(2));
     }
     let pinning = Pinning::apply(wake, inst.proc(relay).pid())?;
@@ -452,10 +576,7 @@ fn uds_latency(wake: Wake, rate: f64, count: u64, warm: u64) -> Result<Latency> 
         ),
     )?;
     Pinning::unpin(&pinning, inst.proc(publisher).pid())?;
-    match wake {
-        Wake::Event => sock.set_read_timeout(Some(Duration::from_millis(100)))?,
-        Wake::Spin => sock.set_nonblocking(true)?,
-    }
+    roles::configure(&sock, &recv_path, wake == Wake::Spin)?;
     let mut c = Collector::new(warm, count);
     let mut buf = [0u8; UDS_FILTERED];
     let mut last = Instant::now();
@@ -466,7 +587,13 @@ fn uds_latency(wake: Wake, rate: f64, count: u64, warm: u64) -> Result<Latency> 
                 c.push(get_u64(&buf, 0), get_u64(&buf, 4), get_u64(&buf, 5), now);
                 last = Instant::now();
             }
-            Ok(n) => bail!("datagram of {n} bytes, expected {UDS_FILTERED}"),
+            Ok(n) => {
+                return Err(UdsError::Size {
+                    got: n,
+                    expected: UDS_FILTERED,
+                }
+                .into());
+            }
             Err(e)
                 if matches!(
                     e.kind(),
@@ -482,7 +609,7 @@ fn uds_latency(wake: Wake, rate: f64, count: u64, warm: u64) -> Result<Latency> 
                     std::hint::spin_loop();
                 }
             }
-            Err(e) => return Err(e).context("receiving a datagram"),
+            Err(e) => return Err(UdsError::Receive(e).into()),
         }
     }
     inst.proc(publisher).wait_success(Duration::from_secs(10))?;
@@ -507,7 +634,7 @@ pub(super) struct Cpu {
 
 /// CPU and memory of the publisher and relay of `kind` (event-driven) at `rate` Hz over a
 /// `window`, after a second of settling; this process receives meanwhile.
-pub(super) fn cpu(kind: Kind, rate: f64, window: Duration) -> Result<Cpu> {
+pub(super) fn cpu(kind: Kind, rate: f64, window: Duration) -> Result<Cpu, PipelineError> {
     let settle = Duration::from_secs(1);
     let rate_s = rate.to_string();
     match kind {
@@ -531,7 +658,7 @@ pub(super) fn cpu(kind: Kind, rate: f64, window: Duration) -> Result<Cpu> {
         Kind::Iox => {
             let mut inst = Instance::new("")?;
             let rx = IoxReceiver::new(&inst, ClientConfig::default().buffer_size)?;
-            let mti = std::env::current_exe().context("locating the mti-dev executable")?;
+            let mti = current_exe()?;
             let relay = inst.spawn(&mti, &role_args("iox-relay", Wake::Event, &[]))?;
             wait_subscribers(&rx.hop1.data, 1, &mut inst, relay)?;
             rx.attach(&mut inst, relay)?;
@@ -542,19 +669,17 @@ pub(super) fn cpu(kind: Kind, rate: f64, window: Duration) -> Result<Cpu> {
             let pids = (inst.proc(publisher).pid(), inst.proc(relay).pid());
             let mut received = 0u64;
             let r = measure(pids, settle, window, || {
-                while rx.sub.receive().context("receive")?.is_some() {
+                while rx.try_receive()?.is_some() {
                     received += 1;
                 }
-                rx.listener
-                    .timed_wait(|_| {}, Duration::from_millis(50))
-                    .context("wait")?;
+                rx.wait(Duration::from_millis(50))?;
                 Ok(())
             })?;
             inst.proc(publisher).ensure_running()?;
             inst.proc(relay).ensure_running()?;
             Ok(Cpu { received, ..r })
         }
-        Kind::Uds => bail!("no CPU figure for the socket pipeline"),
+        Kind::Uds => Err(PipelineError::NoSocketCpu),
     }
 }
 
@@ -564,8 +689,8 @@ fn measure(
     (p, r): (u32, u32),
     settle: Duration,
     window: Duration,
-    mut step: impl FnMut() -> Result<()>,
-) -> Result<Cpu> {
+    mut step: impl FnMut() -> Result<(), PipelineError>,
+) -> Result<Cpu, PipelineError> {
     let until = Instant::now() + settle;
     while Instant::now() < until {
         step()?;
@@ -599,7 +724,10 @@ pub(super) struct Replay {
 }
 
 /// Writes a simulator recording of `seconds` at 100 Hz into `inst`'s folder.
-pub(super) fn make_recording(inst: &mut Instance, seconds: u64) -> Result<std::path::PathBuf> {
+pub(super) fn make_recording(
+    inst: &mut Instance,
+    seconds: u64,
+) -> Result<std::path::PathBuf, PipelineError> {
     let path = inst.dir().join("sim-100hz.mcap");
     let (p, d) = (path.display().to_string(), seconds.to_string());
     let child = inst.spawn(
@@ -623,7 +751,11 @@ pub(super) fn make_recording(inst: &mut Instance, seconds: u64) -> Result<std::p
 
 /// Replays `expected` samples at full speed through the pipeline `kind` (the mti pipeline
 /// from the recording `file`), lossless, and times the arrivals.
-pub(super) fn replay(kind: Kind, file: &std::path::Path, expected: u64) -> Result<Replay> {
+pub(super) fn replay(
+    kind: Kind,
+    file: &std::path::Path,
+    expected: u64,
+) -> Result<Replay, PipelineError> {
     let timeout = Duration::from_secs(120);
     match kind {
         Kind::Mti => {
@@ -664,7 +796,7 @@ pub(super) fn replay(kind: Kind, file: &std::path::Path, expected: u64) -> Resul
         Kind::Iox => {
             let mut inst = Instance::new("")?;
             let rx = IoxReceiver::new(&inst, REPLAY_BUFFER)?;
-            let mti = std::env::current_exe().context("locating the mti-dev executable")?;
+            let mti = current_exe()?;
             let buffer = REPLAY_BUFFER.to_string();
             let relay = inst.spawn(
                 &mti,
@@ -690,7 +822,7 @@ pub(super) fn replay(kind: Kind, file: &std::path::Path, expected: u64) -> Resul
             let mut seq_ok = true;
             while received < expected && t_spawn.elapsed() < timeout {
                 let mut any = false;
-                while let Some(s) = rx.sub.receive().context("receive")? {
+                while let Some(s) = rx.try_receive()? {
                     seq_ok &= s.payload().seq == received;
                     received += 1;
                     any = true;
@@ -702,9 +834,7 @@ pub(super) fn replay(kind: Kind, file: &std::path::Path, expected: u64) -> Resul
                     if last.elapsed() > IDLE && first.is_some() {
                         break;
                     }
-                    rx.listener
-                        .timed_wait(|_| {}, Duration::from_millis(50))
-                        .context("wait")?;
+                    rx.wait(Duration::from_millis(50))?;
                 }
             }
             inst.proc(publisher).wait_success(Duration::from_secs(10))?;
@@ -715,6 +845,6 @@ pub(super) fn replay(kind: Kind, file: &std::path::Path, expected: u64) -> Resul
                 wall_s: (last - t_spawn).as_secs_f64(),
             })
         }
-        Kind::Uds => bail!("no replay through the socket pipeline"),
+        Kind::Uds => Err(PipelineError::NoSocketReplay),
     }
 }
