@@ -5,9 +5,8 @@
 //! its queue lasts, so it loses samples and is told how many).
 
 use super::ledger::Published;
-use anyhow::{Context, Result};
 use hdrhistogram::Histogram;
-use mti_client::{Client, ImuSample, PublisherState, Received, Subscription};
+use mti_client::{Client, ClientError, ImuSample, PublisherState, Received, Subscription};
 use mti_schemas::config::{ClientConfig, TransportConfig};
 use mti_schemas::time::monotonic_ns;
 use serde::Serialize;
@@ -16,6 +15,58 @@ use std::sync::mpsc::Sender;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
+use thiserror::Error;
+
+/// Why a consumer thread stopped with an error.
+#[derive(Debug, Error)]
+pub enum ConsumerError {
+    /// Its client could not be created.
+    #[error("the {consumer} consumer's client: {source}")]
+    Client {
+        /// The consumer (`fast raw`, `fast filtered`, `slow`).
+        consumer: &'static str,
+        /// Why.
+        source: ClientError,
+    },
+    /// A subscription or a receive failed.
+    #[error(transparent)]
+    Receive(#[from] ClientError),
+}
+
+/// Why the consumers could not be started, or one of them failed.
+#[derive(Debug, Error)]
+pub enum ConsumersError {
+    /// A latency histogram could not be created.
+    #[error("creating a latency histogram: {0}")]
+    Histogram(#[source] hdrhistogram::CreationError),
+    /// A consumer thread could not be started.
+    #[error("starting the {consumer} consumer: {source}")]
+    Spawn {
+        /// The consumer.
+        consumer: &'static str,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// A consumer thread failed.
+    #[error("the {consumer} consumer: {source}")]
+    Failed {
+        /// The consumer.
+        consumer: &'static str,
+        /// Its error.
+        source: Box<ConsumerError>,
+    },
+    /// A consumer thread panicked.
+    #[error("the {consumer} consumer panicked")]
+    Panicked {
+        /// The consumer.
+        consumer: &'static str,
+    },
+    /// A consumer did not get its subscriptions within 10 s (and ended without an error).
+    #[error("a consumer did not start within 10 s")]
+    NotStarted,
+}
+
+type Result<T, E = ConsumerError> = std::result::Result<T, E>;
 
 /// How long a consumer keeps reading after the end was called with nothing arriving.
 const QUIET_AT_END: Duration = Duration::from_millis(400);
@@ -138,14 +189,16 @@ impl Consumers {
         transport: &TransportConfig,
         seed: u64,
         ledger: Sender<Published>,
-    ) -> Result<Self> {
+    ) -> Result<Self, ConsumersError> {
+        let histogram =
+            || Histogram::new_with_bounds(1, 60_000_000_000, 3).map_err(ConsumersError::Histogram);
         let tallies = Arc::new(Mutex::new(Tallies {
             fast_raw: TopicTally::default(),
             fast_filtered: TopicTally::default(),
             slow_raw: TopicTally::default(),
             slow_filtered: TopicTally::default(),
-            latency: Histogram::new_with_bounds(1, 60_000_000_000, 3)?,
-            latency_all: Histogram::new_with_bounds(1, 60_000_000_000, 3)?,
+            latency: histogram()?,
+            latency_all: histogram()?,
             counter_gaps: 0,
             last_pc: None,
             slow_long_pauses: 0,
@@ -188,7 +241,7 @@ impl Consumers {
                     threads,
                 };
                 me.join()?;
-                anyhow::bail!("a consumer did not start within 10 s");
+                return Err(ConsumersError::NotStarted);
             }
         }
         Ok(Self {
@@ -216,13 +269,16 @@ impl Consumers {
 
     /// Lets the consumers read what is still queued (until nothing arrived for 400 ms) and
     /// waits for them; the first error of a thread is returned.
-    pub(super) fn join(&mut self) -> Result<()> {
+    pub(super) fn join(&mut self) -> Result<(), ConsumersError> {
         self.finish.store(true, Ordering::Relaxed);
         let mut result = Ok(());
-        for (name, t) in self.threads.drain(..) {
+        for (consumer, t) in self.threads.drain(..) {
             let r = match t.join() {
-                Ok(r) => r.with_context(|| format!("the {name} consumer")),
-                Err(_) => Err(anyhow::anyhow!("the {name} consumer panicked")),
+                Ok(r) => r.map_err(|e| ConsumersError::Failed {
+                    consumer,
+                    source: Box::new(e),
+                }),
+                Err(_) => Err(ConsumersError::Panicked { consumer }),
             };
             if result.is_ok() {
                 result = r;
@@ -250,8 +306,12 @@ struct Ctx {
 
 impl Ctx {
     fn client(&self) -> Result<Client> {
-        Client::with_config(&self.device, &self.transport, &self.client)
-            .with_context(|| format!("the {} consumer's client", self.name))
+        Client::with_config(&self.device, &self.transport, &self.client).map_err(|source| {
+            ConsumerError::Client {
+                consumer: self.name,
+                source,
+            }
+        })
     }
 
     /// Whether to stop: the end was called and nothing arrived for [`QUIET_AT_END`].
@@ -263,11 +323,14 @@ impl Ctx {
 fn spawn(
     name: &'static str,
     f: impl FnOnce() -> Result<()> + Send + 'static,
-) -> Result<JoinHandle<Result<()>>> {
+) -> Result<JoinHandle<Result<()>>, ConsumersError> {
     std::thread::Builder::new()
         .name(format!("soak {name}"))
         .spawn(f)
-        .with_context(|| format!("starting the {name} consumer"))
+        .map_err(|source| ConsumersError::Spawn {
+            consumer: name,
+            source,
+        })
 }
 
 fn fast_raw(c: Ctx, ledger: Sender<Published>) -> Result<()> {

@@ -2,10 +2,9 @@
 //! client (`mti/<device>/stats`: [`DriverStats`], `mti/<device>/filter_stats`:
 //! [`FilterStats`]), kept per start of the child ([`Starts`]): nothing is read from a log.
 
-use anyhow::Result;
-use mti_client::Client;
+use mti_client::{Client, ClientError};
 use mti_schemas::stats::{DriverStats, FilterStats};
-use mti_transport::{FilterStatsSubscriber, StatsSubscriber};
+use mti_transport::{FilterStatsSubscriber, ReceiveError, StatsSubscriber};
 
 /// The counters of every start of one child: the last value each start sent.
 #[derive(Debug, Clone)]
@@ -148,7 +147,7 @@ pub(super) struct Counters {
 
 impl Counters {
     /// Subscribes to both services (before the children start, so nothing is missed).
-    pub(super) fn subscribe(client: &Client) -> Result<Self> {
+    pub(super) fn subscribe(client: &Client) -> Result<Self, ClientError> {
         Ok(Self {
             driver_sub: client.subscribe_stats()?,
             filter_sub: client.subscribe_filter_stats()?,
@@ -158,7 +157,7 @@ impl Counters {
     }
 
     /// Takes what arrived since the last call.
-    pub(super) fn poll(&mut self) -> Result<()> {
+    pub(super) fn poll(&mut self) -> Result<(), ReceiveError> {
         if let Some(s) = self.driver_sub.latest()? {
             self.driver.see(s);
         }

@@ -14,6 +14,17 @@
 use mti_emulator::SentFrame;
 use serde::Serialize;
 use std::collections::{BTreeMap, VecDeque};
+use thiserror::Error;
+
+/// A line of the emulator's sent-frames log that is not a [`SentFrame`].
+#[derive(Debug, Error)]
+#[error("sent-frames log line {line:?}: {source}")]
+pub struct LedgerError {
+    /// The line.
+    pub line: String,
+    /// What serde said (the field at fault).
+    pub source: serde_json::Error,
+}
 
 /// How far (ns) past a sample's stamp the matching frame is searched for in the log.
 pub(super) const MATCH_WINDOW_NS: u64 = 5_000_000_000;
@@ -160,7 +171,7 @@ impl Ledger {
 
     /// Takes bytes read from the log file (any split); complete lines are parsed. Lines that
     /// are not JSON objects are an error naming the line.
-    pub(super) fn feed_bytes(&mut self, bytes: &[u8]) -> anyhow::Result<()> {
+    pub(super) fn feed_bytes(&mut self, bytes: &[u8]) -> Result<(), LedgerError> {
         self.partial.push_str(&String::from_utf8_lossy(bytes));
         let text = std::mem::take(&mut self.partial);
         let complete = text.rfind('\n').map_or(0, |i| i + 1);
@@ -178,9 +189,11 @@ impl Ledger {
     }
 
     /// Takes one log line: a [`SentFrame`].
-    pub(super) fn feed_line(&mut self, line: &str) -> anyhow::Result<()> {
-        let frame: SentFrame = serde_json::from_str(line)
-            .map_err(|e| anyhow::anyhow!("sent-frames log line {line:?}: {e}"))?;
+    pub(super) fn feed_line(&mut self, line: &str) -> Result<(), LedgerError> {
+        let frame: SentFrame = serde_json::from_str(line).map_err(|source| LedgerError {
+            line: line.to_owned(),
+            source,
+        })?;
         let (pc, stf, t_ns) = (frame.pc, frame.stf, frame.t_ns);
         let mut faults = 0u64;
         for (k, flag, n) in frame.fate_fields() {
@@ -376,7 +389,8 @@ mod tests {
     }
 
     #[test]
-    fn faults_unplugs_reconnects_and_unexplained_losses_are_told_apart() -> anyhow::Result<()> {
+    fn faults_unplugs_reconnects_and_unexplained_losses_are_told_apart() -> Result<(), LedgerError>
+    {
         let mut l = Ledger::new();
         // 0 before the driver; 1–3 published; 4 dropped, 5 corrupted; 6 published; 7–8
         // unplugged, 9 after the replug; 10 published; 11 split and lost (unexplained);
@@ -420,7 +434,7 @@ mod tests {
     }
 
     #[test]
-    fn a_restart_and_a_sample_without_frame_are_counted_apart() -> anyhow::Result<()> {
+    fn a_restart_and_a_sample_without_frame_are_counted_apart() -> Result<(), LedgerError> {
         let mut l = Ledger::new();
         for pc in 0..10u16 {
             l.feed_line(line(pc, "").trim())?;

@@ -22,15 +22,21 @@ mod memory;
 mod report;
 mod supervise;
 
-use crate::bench::iso::{Instance, sibling};
-use anyhow::{Context, Result, bail};
+pub use consumers::{ConsumerError, ConsumersError};
+pub use ledger::LedgerError;
+
+use crate::bench::iso::{Instance, InstanceError, ProcessError, SiblingError, SpawnError, sibling};
 use clap::Args;
 use consumers::{Consumers, Tallies};
 use counters::{Counters, DriverCounters, driver_counters, final_sum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use ledger::{Ledger, Published};
 use memory::Mem;
-use mti_logging::{Common, stop_flag};
+use mti_client::ClientError;
+use mti_logging::{Common, StopHandlerError, stop_flag};
+use mti_schemas::config::ConfigError;
+use mti_schemas::names::InvalidDeviceName;
+use mti_transport::ReceiveError;
 use report::{Checks, ConsumerCounts, Interval, Latency, Restarts, Rss, RssGrowth, Summary};
 use std::io::{IsTerminal, Read};
 use std::path::{Path, PathBuf};
@@ -38,6 +44,102 @@ use std::sync::atomic::Ordering;
 use std::sync::mpsc::Receiver;
 use std::time::{Duration, Instant};
 use supervise::Supervised;
+use thiserror::Error;
+
+/// Why `mti-dev soak` stopped with an error, or failed.
+#[derive(Debug, Error)]
+pub enum SoakError {
+    /// `--rate` or `--rss-limit-mib` is out of range.
+    #[error(transparent)]
+    Range(#[from] ConfigError),
+    /// `--device` is not a usable device name.
+    #[error(transparent)]
+    Device(#[from] InvalidDeviceName),
+    /// A binary beside `mti-dev` is missing.
+    #[error(transparent)]
+    Sibling(#[from] SiblingError),
+    /// The `--out` folder could not be created.
+    #[error("creating {path}: {source}")]
+    CreateOut {
+        /// The folder.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The soak's instance could not be made.
+    #[error(transparent)]
+    Instance(#[from] InstanceError),
+    /// The consumers could not be started, or one failed.
+    #[error(transparent)]
+    Consumers(#[from] ConsumersError),
+    /// The counters' client or subscriptions could not be created.
+    #[error(transparent)]
+    Client(#[from] ClientError),
+    /// The children's counters could not be read.
+    #[error(transparent)]
+    Counters(#[from] ReceiveError),
+    /// A child could not be started.
+    #[error(transparent)]
+    Spawn(#[from] SpawnError),
+    /// The emulator failed.
+    #[error("the emulator: {0}")]
+    Emulator(#[source] ProcessError),
+    /// The emulator made no pty link within 5 s.
+    #[error("the emulator made no link at {link}")]
+    NoLink {
+        /// The link it was asked for.
+        link: PathBuf,
+    },
+    /// The emulator exited (cleanly) during the soak.
+    #[error("the emulator exited: {log}")]
+    EmulatorExited {
+        /// The end of its log.
+        log: String,
+    },
+    /// The emulator's sent-frames log could not be read.
+    #[error("reading {path}: {source}")]
+    ReadSent {
+        /// The log.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// A line of the emulator's sent-frames log is not a frame.
+    #[error("{path}: {source}")]
+    Ledger {
+        /// The log.
+        path: PathBuf,
+        /// Why.
+        source: LedgerError,
+    },
+    /// The Ctrl-C / SIGTERM handler could not be installed.
+    #[error(transparent)]
+    StopHandler(#[from] StopHandlerError),
+    /// A consumer thread ended before the run did, without an error.
+    #[error("a consumer ended early")]
+    ConsumerEndedEarly,
+    /// An interval or the summary did not encode as JSON.
+    #[error("encoding a report as JSON: {0}")]
+    Json(#[source] serde_json::Error),
+    /// A report file could not be written to `--out`.
+    #[error("writing {path}: {source}")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The soak ran and failed its checks.
+    #[error("soak failed: unexplained loss {unexplained_loss}, resident memory flat: {rss_flat}")]
+    Failed {
+        /// Frames and samples lost without explanation.
+        unexplained_loss: u64,
+        /// Whether the driver's and the filter's memory stayed flat.
+        rss_flat: bool,
+    },
+}
+
+type Result<T, E = SoakError> = std::result::Result<T, E>;
 
 /// `mti-dev soak` options.
 #[derive(Debug, Args)]
@@ -275,13 +377,19 @@ impl Soak {
         if let Some(f) = self.sent.as_mut() {
             let mut buf = vec![0u8; 1 << 20];
             loop {
-                let n = f
-                    .read(&mut buf)
-                    .with_context(|| format!("reading {}", self.sent_path.display()))?;
+                let n = f.read(&mut buf).map_err(|source| SoakError::ReadSent {
+                    path: self.sent_path.clone(),
+                    source,
+                })?;
                 if n == 0 {
                     break;
                 }
-                self.ledger.feed_bytes(buf.get(..n).unwrap_or_default())?;
+                self.ledger
+                    .feed_bytes(buf.get(..n).unwrap_or_default())
+                    .map_err(|source| SoakError::Ledger {
+                        path: self.sent_path.clone(),
+                        source,
+                    })?;
             }
         }
         while let Ok(p) = self.published_rx.try_recv() {
@@ -318,9 +426,11 @@ impl Soak {
             self.counters.filter.started();
         }
         let emu = self.inst.proc(self.emulator);
-        emu.ensure_running().context("the emulator")?;
+        emu.ensure_running().map_err(SoakError::Emulator)?;
         if emu.pid() == 0 {
-            bail!("the emulator exited: {}", emu.log_tail());
+            return Err(SoakError::EmulatorExited {
+                log: emu.log_tail(),
+            });
         }
         Ok(())
     }
@@ -391,7 +501,10 @@ pub fn run(common: &Common, args: SoakArgs) -> Result<()> {
     let filter_prog = sibling("mti-filter")?;
     let emu_faults = emulator_args(&args);
     if let Some(out) = &args.out {
-        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+        std::fs::create_dir_all(out).map_err(|source| SoakError::CreateOut {
+            path: out.clone(),
+            source,
+        })?;
     }
     let warmup = args.warmup.min(args.duration / 2);
     if std::env::var_os("RUST_LOG").is_none() {
@@ -429,9 +542,9 @@ pub fn run(common: &Common, args: SoakArgs) -> Result<()> {
     while std::fs::symlink_metadata(&link).is_err() {
         inst.proc(emulator)
             .ensure_running()
-            .context("the emulator")?;
+            .map_err(SoakError::Emulator)?;
         if Instant::now() >= deadline {
-            bail!("the emulator made no link at {}", link.display());
+            return Err(SoakError::NoLink { link });
         }
         std::thread::sleep(Duration::from_millis(10));
     }
@@ -497,11 +610,10 @@ pub fn run(common: &Common, args: SoakArgs) -> Result<()> {
     };
     drop(soak);
     if !summary.pass {
-        bail!(
-            "soak failed: unexplained loss {}, resident memory flat: {}",
-            summary.unexplained_loss,
-            summary.rss_flat
-        );
+        return Err(SoakError::Failed {
+            unexplained_loss: summary.unexplained_loss,
+            rss_flat: summary.rss_flat,
+        });
     }
     Ok(())
 }
@@ -553,7 +665,7 @@ fn drive(
     let mut warm_taken = false;
     let write_row = |row: &Interval| -> Result<()> {
         let line = if args.json {
-            serde_json::to_string(row)?
+            serde_json::to_string(row).map_err(SoakError::Json)?
         } else {
             row.text()
         };
@@ -572,7 +684,7 @@ fn drive(
         soak.check_children()?;
         if soak.consumers.any_ended() {
             soak.consumers.join()?;
-            bail!("a consumer ended early");
+            return Err(SoakError::ConsumerEndedEarly);
         }
         soak.pump_ledger(false)?;
         if !warm_taken && elapsed >= warmup {
@@ -704,22 +816,28 @@ fn finish(
         pass: unexplained_loss == 0 && rss_flat,
     };
     if args.json {
-        println!("{}", serde_json::to_string(&summary)?);
+        println!(
+            "{}",
+            serde_json::to_string(&summary).map_err(SoakError::Json)?
+        );
     } else {
         println!("{}", summary.text());
     }
     if let Some(out) = &args.out {
         let mut jsonl = String::new();
         for r in &rows {
-            jsonl.push_str(&serde_json::to_string(r)?);
+            jsonl.push_str(&serde_json::to_string(r).map_err(SoakError::Json)?);
             jsonl.push('\n');
         }
         let write = |name: &str, text: &str| -> Result<()> {
             let p = out.join(name);
-            std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))
+            std::fs::write(&p, text).map_err(|source| SoakError::Write { path: p, source })
         };
         write("intervals.jsonl", &jsonl)?;
-        write("summary.json", &serde_json::to_string_pretty(&summary)?)?;
+        write(
+            "summary.json",
+            &serde_json::to_string_pretty(&summary).map_err(SoakError::Json)?,
+        )?;
         let table: String = rows.iter().map(|r| r.text() + "\n").collect();
         write("summary.txt", &format!("{table}{}\n", summary.text()))?;
         copy_logs(soak, Some(out));

@@ -4,8 +4,7 @@
 //! every start (copied to `--out`; nothing reads it: the counters come from the services,
 //! [`super::counters`]).
 
-use crate::bench::iso::Instance;
-use anyhow::Result;
+use crate::bench::iso::{Instance, SpawnError};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -47,7 +46,7 @@ impl Supervised {
     }
 
     /// Starts it in `inst`.
-    pub(super) fn start(&mut self, inst: &mut Instance) -> Result<()> {
+    pub(super) fn start(&mut self, inst: &mut Instance) -> Result<(), SpawnError> {
         let args: Vec<&str> = self.args.iter().map(String::as_str).collect();
         let index = inst.spawn(&self.program, &args)?;
         let file = self
@@ -64,7 +63,7 @@ impl Supervised {
     }
 
     /// Notices a death (scheduling the restart) and restarts when the backoff has passed.
-    pub(super) fn check(&mut self, inst: &mut Instance) -> Result<()> {
+    pub(super) fn check(&mut self, inst: &mut Instance) -> Result<(), SpawnError> {
         if let Some(i) = self.index {
             let p = inst.proc(i);
             let why = p.ensure_running().err();
@@ -73,7 +72,7 @@ impl Supervised {
                 if self.started.elapsed() >= HEALTHY_AFTER {
                     self.backoff = MIN_BACKOFF;
                 }
-                let why = why.map_or_else(|| "exited".to_owned(), |e| format!("{e:#}"));
+                let why = why.map_or_else(|| "exited".to_owned(), |e| mti_logging::one_line(&e));
                 tracing::warn!(child = self.name, restart_in_ms = self.backoff.as_millis() as u64, %why, "died");
                 self.next_start = Instant::now() + self.backoff;
                 self.backoff = (self.backoff * 2).min(MAX_BACKOFF);
