@@ -3,14 +3,12 @@
 # library target (lib, rlib, cdylib, staticlib) has `anyhow` among its normal
 # [dependencies]; binaries-only packages (mti-cli) and dev-dependencies (examples, tests,
 # benches) may use it. Read from `cargo metadata`, not from our own parsing of Cargo.toml.
-# Exempt, each with its reason:
-#   mti-tests     the integration tests' harness: a library only the tests link (publish = false)
-#   mti-devtools  the developer tooling (bench, soak): a library only its binary mti-dev and its
-#                 tests link (publish = false, not packaged); nothing else may depend on it
+# Exempt: the packages named in `exempt` below, each with its reason here. None: the test
+# harness mti-tests and the developer tooling mti-devtools have typed errors too.
 # Usage: scripts/check-lib-deps.sh; exits 1 naming each library that depends on anyhow.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-exempt="mti-tests mti-devtools"
+exempt=""
 cargo metadata --locked --no-deps --format-version 1 | EXEMPT="$exempt" python3 -c '
 import json, os, sys
 meta = json.load(sys.stdin)
@@ -29,6 +27,6 @@ for name in bad:
     print(f"{name}: a library crate with anyhow in its [dependencies] (use a thiserror enum that keeps the cause)")
 if bad:
     sys.exit(1)
-names, skipped = " ".join(sorted(libs)), " ".join(sorted(exempt))
+names, skipped = " ".join(sorted(libs)), " ".join(sorted(exempt)) or "none"
 print(f"no anyhow in the [dependencies] of the {len(libs)} library crates ({names}); exempt: {skipped}")
 '
