@@ -12,7 +12,9 @@ fi
 out="$(mktemp -d)/mti-shm.deb"
 trap 'rm -rf "$(dirname "$out")"' EXIT
 # --profile dev packs target/debug (cargo-deb warns that releases should use release).
-cargo deb --quiet -p mti-cli --no-build --profile dev --fast --compress-type gz -o "$out" 2>/dev/null
+# --strip and the system's gzip: the debug binaries are 780 MB with their symbols, and the
+# debug build of cargo-deb took 4 min 43 s to compress them (3 s this way).
+cargo deb --quiet -p mti-cli --no-build --profile dev --strip --fast --compress-type gz --compress-system -o "$out" 2>/dev/null
 contents=$(dpkg-deb -c "$out")
 fail=0
 for f in usr/bin/mti usr/bin/mti-driver usr/bin/mti-filter usr/bin/mti-bridge \
@@ -36,6 +38,13 @@ grep -qx "/etc/mti-shm/mti.toml" "$ctrl/conffiles" || { echo "mti.toml is not a 
 [ -x "$ctrl/postinst" ] || { echo "no postinst"; fail=1; }
 grep -q '^Package: mti-shm$' "$ctrl/control" || { echo "the package is not named mti-shm"; fail=1; }
 rm -rf "$ctrl"
+# The stripped binaries still start: each one unpacked from the package exits 0 on --version.
+root=$(mktemp -d)
+dpkg-deb -x "$out" "$root"
+for b in mti mti-driver mti-filter mti-bridge; do
+    "$root/usr/bin/$b" --version >/dev/null 2>&1 || { echo "/usr/bin/$b from the package does not run"; fail=1; }
+done
+rm -rf "$root"
 if [ "$fail" = 0 ]; then
     echo "mti-shm.deb: $(grep -c . <<<"$contents") entries; the binaries, udev rule, units, conffile and postinst are in"
 fi
