@@ -293,8 +293,12 @@ def run(alg, over):
 #   non-finite sample restarts that history and the current spectral block (the bank keeps
 #   its state); while the history is short R^ keeps its value;
 # - while young (the first 256 residuals) R^ from the differences is the MEAN of the two bands'
-#   plain means (the page says the smaller of the two: mti-filter departs here); each band's
-#   mean and tracker is clamped to [r_min, r_max] at every step;
+#   levels (the page says the smaller of the two: mti-filter departs here): for the first 15
+#   residuals each band's plain mean, from the 16th each band's median of its squares so far
+#   (the element at index n//2 of the n sorted, /0.454936), recomputed when n is a power of two
+#   or 256 and held between; each band's level and tracker is clamped to [r_min, r_max];
+# - while the floor has 1..4 blocks, R^ is the floor unless it exceeds twice the differences'
+#   estimate, then that estimate;
 # - the median tracker tracks the level sigma^2 itself: it steps by a factor 1 +- eta, up when
 #   d^2/0.454936 exceeds it, eta = max(1 - b, 1e-3, min(4/(n + 1), 0.1)) with n the
 #   samples the bank scored before this one, continuing from the band's young mean;
@@ -330,6 +334,8 @@ BINS = range(BLOCK // 16, BLOCK // 2)
 YOUNG = 256
 PRIOR_COUNT = 8
 YOUNG_BLOCKS = 4
+YOUNG_MEDIAN_FIRST = 16
+FLOOR_TRUST = 2.0
 BLOCK_WEIGHT = 1.0 / 32.0
 
 LEARN_BASE = {
@@ -356,6 +362,7 @@ class Learner:
         self.block = []
         self.power = [p["r0"], p["r0"]]  # lag 1, lag 2
         self.n_diff = 0
+        self.young_e = [[], []]          # the young residuals' squares per band
         self.psd = [p["r0"]] * len(BINS)
         self.blocks = 0
         self.floor = p["r0"]
@@ -406,8 +413,15 @@ class Learner:
         e = [(h[6] - 3 * h[6 - L] + 3 * h[6 - 2 * L] - h[6 - 3 * L]) ** 2 / 20.0 for L in (1, 2)]
         self.n_diff += 1
         if self.n_diff <= YOUNG:
-            w = 1.0 / (self.n_diff + PRIOR_COUNT)
-            self.power = [clamp(m + w * (ei - m), self.lo, self.hi) for m, ei in zip(self.power, e)]
+            n = self.n_diff
+            for band, ei in zip(self.young_e, e):
+                band.append(ei)
+            if n < YOUNG_MEDIAN_FIRST:
+                w = 1.0 / (n + PRIOR_COUNT)
+                self.power = [clamp(m + w * (ei - m), self.lo, self.hi) for m, ei in zip(self.power, e)]
+            elif n & (n - 1) == 0 or n == YOUNG:
+                self.power = [clamp(sorted(band)[n // 2] / CHI2_1_MEDIAN, self.lo, self.hi)
+                              for band in self.young_e]
             diff = 0.5 * (self.power[0] + self.power[1])
         else:
             eta = max(1.0 - self.p["b"], 1e-3, min(4.0 * self.inv_n, 0.1))
@@ -417,7 +431,7 @@ class Learner:
         if self.blocks == 0:
             return min(diff, self.p["r0"])
         if self.blocks <= YOUNG_BLOCKS:
-            return self.floor
+            return diff if self.floor > FLOOR_TRUST * diff else self.floor
         return min(diff, self.floor)
 
     def bank(self, z, R):
@@ -451,6 +465,12 @@ class Learner:
         return gains[best]
 
 
+def heel_strike(t):
+    """A 25 Hz ring of 10 m/s^2 decaying in 30 ms, 1.9 times a second."""
+    since = t % (1.0 / 1.9)
+    return 10.0 * math.exp(-since / 0.03) * math.sin(2 * math.pi * 25.0 * since + 0.3)
+
+
 def learn_signal(n):
     """Deterministic test input: (dt_s, missed, gyr[3], acc[3]) per sample."""
     seed = [12345]
@@ -471,7 +491,7 @@ def learn_signal(n):
              0.1 * gauss() + 0.3 * math.sin(2 * math.pi * 0.5 * t)]  # a slow turn
         a = [0.2 * gauss() + 0.5 * math.sin(2 * math.pi * 30.0 * t),  # a 30 Hz vibration line
              0.2 * gauss() - 0.1,
-             0.2 * gauss() + 9.81]
+             0.2 * gauss() + 9.81 + heel_strike(t)]  # a walker's heel strikes
         dt, missed = 0.01, 0
         if k == 410:
             dt, missed = 0.03, 2                         # two samples lost

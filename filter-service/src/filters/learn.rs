@@ -6,15 +6,16 @@
 //!   third difference Δ³z (normalised to unit white-noise gain, /√20) removes a signal's
 //!   value, slope and curvature, and passes white noise unchanged; its lag-2 form (zeros at
 //!   DC and at Nyquist, peak at f_s/4) does the same for a different band. Their power is
-//!   a plain mean over the first residuals, then tracked as a median (a quantile tracker:
-//!   impacts and heel strikes move a median, not a mean).
+//!   a plain mean over the first 15 residuals, then the median of those so far, then tracked
+//!   as a median (a quantile tracker: impacts and heel strikes move a median, not a mean).
 //! - Beside them, a **spectral floor**: every 64 samples a Hann-windowed periodogram over
 //!   f_s/16 – f_s/2; each bin enters a forgetting mean (clipped at 3× it), and the floor is
 //!   the band's lower quartile of those means, corrected for its bias (a quarter of the band
 //!   free of vibration is enough). R̂ is the smaller of the differences and the floor: the
 //!   differences are fooled by lines, the periodogram by steps, not both by the same motion.
 //!   Before the first block R̂ is at most the prior R0; while the floor has at most four
-//!   blocks, R̂ is the floor alone (the smaller of two noisy estimates is biased low).
+//!   blocks, R̂ is the floor alone (the smaller of two noisy estimates is biased low),
+//!   unless it is more than twice the differences' estimate (motion fills its band).
 //! - **The process noise Q̂_aa**, from a bank of fixed-gain smoothers run beside the filter,
 //!   one per smoothing time constant τ_j. Each is scored by its estimated mean-square error,
 //!   the unbiased risk (z − y_j)² + 2·R̂·K_j (Mallows' C_p, Stein's unbiased risk estimate),
@@ -38,6 +39,9 @@ pub const BANK_TAU_S: [f64; BANK] = [
 const YOUNG_MARGIN: f64 = 2.0;
 /// Difference residuals that enter R̂ as a plain mean before the quantile tracker takes over.
 const NOISE_YOUNG: u32 = 256;
+/// From this many difference residuals on, R̂ is their median (at 16, 32, … and at
+/// [`NOISE_YOUNG`]), not their mean.
+const YOUNG_MEDIAN_FIRST: usize = 16;
 /// Weight of R̂'s prior in the plain mean, samples.
 const NOISE_PRIOR: f64 = 8.0;
 /// The bank holds its longest smoother while fewer than 1/this samples are scored (as long
@@ -64,6 +68,9 @@ const BAND_FIRST: usize = BLOCK / 16;
 pub(crate) const BAND: usize = BLOCK / 2 - BAND_FIRST;
 /// Weight of a new block in the per-bin means of the floor (once 1/blocks is below it).
 const BLOCK_WEIGHT: f64 = 1.0 / 32.0;
+/// While the floor is young it stands alone unless it is more than this many times the
+/// differences' estimate: then motion fills its band, and the differences are the lower bound.
+const FLOOR_TRUST: f64 = 2.0;
 /// Blocks before the floor counts towards R̂; they enter the per-bin means unclipped.
 const YOUNG_BLOCKS: u32 = 4;
 /// The floor is this quantile of the band's per-bin means: a quarter of the band free of
@@ -201,6 +208,8 @@ pub(crate) struct Learner {
     /// Difference residuals seen since the start (the first [`NOISE_YOUNG`] enter a plain
     /// mean).
     diff_n: u32,
+    /// The young residuals d² of both bands (the first [`NOISE_YOUNG`]), u².
+    young_d2: [[f64; NOISE_YOUNG as usize]; 2],
     /// The smoothers' outputs, u.
     y: [f64; BANK],
     /// Their short-window scores (estimated MSE + R̂), u².
@@ -250,6 +259,7 @@ impl Learner {
             prior: r0,
             power: [r0; 2],
             diff_n: 0,
+            young_d2: [[0.0; NOISE_YOUNG as usize]; 2],
             y: [z; BANK],
             sq,
             sq_long: [0.0; BANK],
@@ -343,11 +353,27 @@ impl Learner {
         if self.diff_n <= NOISE_YOUNG {
             // the prior counts as NOISE_PRIOR samples: the first few residuals alone would
             // set R̂ anywhere within a decade
-            let w = 1.0 / (f64::from(self.diff_n) + NOISE_PRIOR);
-            for (mean, d) in self.power.iter_mut().zip(d) {
-                let m = *mean + w * (d * d - *mean);
-                // also maps a NaN to the bound
-                *mean = clamp_sel(m, r_min, r_max);
+            let n = self.diff_n as usize;
+            for (band, d) in self.young_d2.iter_mut().zip(d) {
+                if let Some(slot) = band.get_mut(n - 1) {
+                    *slot = d * d;
+                }
+            }
+            if n < YOUNG_MEDIAN_FIRST {
+                let w = 1.0 / (f64::from(self.diff_n) + NOISE_PRIOR);
+                for (mean, d) in self.power.iter_mut().zip(d) {
+                    let m = *mean + w * (d * d - *mean);
+                    // also maps a NaN to the bound
+                    *mean = clamp_sel(m, r_min, r_max);
+                }
+            } else if n.is_power_of_two() || n == NOISE_YOUNG as usize {
+                // the median of the residuals so far: heel strikes and impacts move a mean
+                for (power, band) in self.power.iter_mut().zip(&self.young_d2) {
+                    let mut v = *band;
+                    let v = &mut v[..n];
+                    let (_, median, _) = v.select_nth_unstable_by(n / 2, f64::total_cmp);
+                    *power = clamp_sel(*median * CHI2_1_MEDIAN_INV, r_min, r_max);
+                }
             }
             let mean = 0.5 * (self.power[0] + self.power[1]);
             return Some(self.combine(mean));
@@ -370,12 +396,19 @@ impl Learner {
     /// R̂ from the differences' estimate `diff` and the spectral floor: before the first
     /// block, `diff` but at most the prior (a vibration would pass for noise, and α must
     /// still see a motion); while the floor is young, the floor alone (the smaller of two
-    /// noisy estimates is biased low); then the smaller of the two.
+    /// noisy estimates is biased low) unless it is over [`FLOOR_TRUST`] times `diff`, where
+    /// motion fills its band and `diff` is the better bound; then the smaller of the two.
     #[inline]
     fn combine(&self, diff: f64) -> f64 {
         match self.blocks {
             0 => min_sel(diff, self.prior),
-            b if b <= YOUNG_BLOCKS => self.floor,
+            b if b <= YOUNG_BLOCKS => {
+                if self.floor > FLOOR_TRUST * diff {
+                    diff
+                } else {
+                    self.floor
+                }
+            }
             _ => min_sel(diff, self.floor),
         }
     }
@@ -488,6 +521,35 @@ mod tests {
             "floor {}",
             l.floor.sqrt()
         );
+    }
+
+    #[test]
+    fn young_noise_estimate_is_not_fooled_by_heel_strikes() {
+        // a walker's heel strikes at 100 Hz (a 25 Hz ring of 50σ decaying in 30 ms, 1.9 steps
+        // a second) fill the floor's band and lift the residuals' mean: while R̂ is young it
+        // must still come from the noise, not from them (the prior 4× too high)
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let sigma = 0.005;
+        let bank = BankConsts::new(100.0, 1.0, 8.0, 0.01);
+        let mut l = Learner::start(0.0, 4.0 * sigma * sigma, &bank);
+        let spectral = SpectralConsts::new();
+        let mut worst: f64 = 0.0;
+        for k in 0..400 {
+            let t = k as f64 / 100.0;
+            let since = t % (1.0 / 1.9);
+            let strike = 50.0
+                * sigma
+                * (-since / 0.03).exp()
+                * (2.0 * std::f64::consts::PI * 25.0 * since + 0.3).sin();
+            let z = strike + sigma * rng.sample::<f64, _>(StandardNormal);
+            if let Some(r) = l.noise(z, 0.999, 1e-12, 1.0, &spectral)
+                && t >= 0.7
+            {
+                worst = worst.max(r / (sigma * sigma));
+            }
+        }
+        // (31× with the residuals' mean and the floor alone while young)
+        assert!(worst < 5.0, "R̂ up to {worst:.1}× the noise while young");
     }
 
     #[test]
