@@ -37,7 +37,8 @@ pub const BANK_TAU_S: [f64; BANK] = [
 /// The short window's admission margin while it is young: this many times R̂/√n beside
 /// the margin, for n samples scored.
 const YOUNG_MARGIN: f64 = 2.0;
-/// Difference residuals that enter R̂ as a plain mean before the quantile tracker takes over.
+/// Difference residuals that set R̂ (their mean, then their median) before the quantile
+/// tracker takes over.
 const NOISE_YOUNG: u32 = 256;
 /// From this many difference residuals on, R̂ is their median (at 16, 32, … and at
 /// [`NOISE_YOUNG`]), not their mean.
@@ -205,8 +206,8 @@ pub(crate) struct Learner {
     prior: f64,
     /// Noise power of the two difference residuals, u².
     pub power: [f64; 2],
-    /// Difference residuals seen since the start (the first [`NOISE_YOUNG`] enter a plain
-    /// mean).
+    /// Difference residuals seen since the start (the first [`NOISE_YOUNG`] set the level
+    /// directly).
     diff_n: u32,
     /// The young residuals d² of both bands (the first [`NOISE_YOUNG`]), u².
     young_d2: [[f64; NOISE_YOUNG as usize]; 2],
@@ -351,8 +352,6 @@ impl Learner {
         // tens of per cent, and the smaller of two such is biased low)
         self.diff_n = self.diff_n.saturating_add(1);
         if self.diff_n <= NOISE_YOUNG {
-            // the prior counts as NOISE_PRIOR samples: the first few residuals alone would
-            // set R̂ anywhere within a decade
             let n = self.diff_n as usize;
             for (band, d) in self.young_d2.iter_mut().zip(d) {
                 if let Some(slot) = band.get_mut(n - 1) {
@@ -360,6 +359,8 @@ impl Learner {
                 }
             }
             if n < YOUNG_MEDIAN_FIRST {
+                // the prior counts as NOISE_PRIOR samples: the first few residuals alone
+                // would set R̂ anywhere within a decade
                 let w = 1.0 / (f64::from(self.diff_n) + NOISE_PRIOR);
                 for (mean, d) in self.power.iter_mut().zip(d) {
                     let m = *mean + w * (d * d - *mean);
